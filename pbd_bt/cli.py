@@ -1,0 +1,51 @@
+"""``pbd-bt`` command line. Sub-commands live in :mod:`pbd_bt.commands` (one module per group).
+
+Exit codes: 0 success, 1 the command ran but its result is negative (e.g. a failed run),
+2 bad input or usage (a clear message on stderr, no output file written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from . import __version__
+from .errors import PbdBtError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pbd-bt",
+        description="Programming by demonstration: demonstration -> actions -> behaviour tree -> simulation.")
+    parser.add_argument("--version", action="version", version=f"pbd-bt {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    from . import commands
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        register = getattr(module, "register", None)
+        if register is not None:
+            register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except PbdBtError as exc:
+        print(f"pbd-bt {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
