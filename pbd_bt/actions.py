@@ -1,0 +1,111 @@
+"""``ActionSequence``: the recogniser's output, file format ``pbd_bt.actions/1`` (see DESIGN.md)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+from .fileio import write_json_atomic
+
+FORMAT = "pbd_bt.actions/1"
+
+
+@dataclass(frozen=True)
+class Action:
+    """One recognised action. Frames are inclusive, 0-based indices of the input."""
+
+    action: str
+    hand: str
+    object: str
+    target: str | None
+    start_frame: int
+    end_frame: int
+    confidence: float
+    constraints: tuple[str, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"action": self.action, "hand": self.hand, "object": self.object, "target": self.target,
+                "start_frame": int(self.start_frame), "end_frame": int(self.end_frame),
+                "confidence": round(float(self.confidence), 3), "constraints": list(self.constraints)}
+
+
+@dataclass(frozen=True)
+class Activity:
+    name: str
+    actions: tuple[int, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "actions": list(self.actions)}
+
+
+@dataclass(frozen=True)
+class ActionSequence:
+    source: str
+    fps: float
+    actions: tuple[Action, ...]
+    activities: tuple[Activity, ...] = ()
+    objects: dict[str, str | None] = field(default_factory=dict)  # instance -> ontology class
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"format": FORMAT, "source": self.source, "fps": float(self.fps),
+               "actions": [a.to_json() for a in self.actions],
+               "activities": [a.to_json() for a in self.activities]}
+        if self.objects:
+            out["objects"] = dict(self.objects)
+        out.update(self.extra)
+        return out
+
+    def save(self, path: str | Path) -> None:
+        write_json_atomic(path, self.to_json())
+
+
+def actions_from_json(data: Any, path: str = "<memory>") -> ActionSequence:
+    """Parse and validate ``pbd_bt.actions/1`` JSON."""
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        got = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise InputError(f"format is {got!r}", path=path, expected=f"'{FORMAT}'")
+    acts = []
+    for i, a in enumerate(data.get("actions") or []):
+        try:
+            acts.append(Action(
+                action=str(a["action"]), hand=str(a["hand"]), object=str(a["object"]),
+                target=None if a.get("target") is None else str(a["target"]),
+                start_frame=int(a["start_frame"]), end_frame=int(a["end_frame"]),
+                confidence=float(a.get("confidence", 1.0)),
+                constraints=tuple(str(c) for c in a.get("constraints") or ())))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"actions[{i}]: missing or bad field {exc}", path=path,
+                             expected="action, hand, object, start_frame, end_frame") from None
+        if acts[-1].end_frame < acts[-1].start_frame:
+            raise InputError(f"actions[{i}]: end_frame before start_frame", path=path)
+    acts_t = tuple(acts)
+    activities = []
+    for i, a in enumerate(data.get("activities") or []):
+        try:
+            idx = tuple(int(k) for k in a["actions"])
+            name = str(a["name"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"activities[{i}]: bad field {exc}", path=path) from None
+        if any(k < 0 or k >= len(acts_t) for k in idx):
+            raise InputError(f"activities[{i}] names an action index out of range", path=path)
+        activities.append(Activity(name, idx))
+    return ActionSequence(source=str(data.get("source", path)), fps=float(data.get("fps", 30.0)),
+                          actions=acts_t, activities=tuple(activities),
+                          objects=dict(data.get("objects") or {}))
+
+
+def load_actions(path: str | Path) -> ActionSequence:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("file not found", path=str(p)) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
+    return actions_from_json(data, str(p))

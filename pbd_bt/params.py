@@ -1,0 +1,105 @@
+"""Recogniser parameters: one file for every demonstration (no per-take tuning).
+
+Distances are given twice: in metres for 3D inputs and relative to the demonstration's object
+scale ``s`` (median diagonal of the objects' boxes at rest) for 2D pixel inputs, so one parameter
+file serves any camera resolution. Times are in seconds and converted with the input's fps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Params:
+    #: ``box``: hand-to-box distance (the object's nearest surface; robust for large objects such
+    #: as a watering can or a whisk held at one end). ``centroid``: the paper's |p_c - h|.
+    distance: str = "box"
+    #: th_d for C5/C6 in 3D (metres).
+    th_d_m: float = 0.05
+    #: th_d for C5/C6 in 2D, as a multiple of the object scale s.
+    th_d_rel: float = 0.35
+    #: th_n for C7/C8, in seconds (th_n frames = round(th_n_s * fps), at least 1).
+    th_n_s: float = 0.2
+    #: Gaps (missing data or a flickering constraint) up to this long are bridged, in seconds.
+    max_gap_s: float = 0.4
+    #: Window over which C9 compares object and hand displacement, in seconds.
+    motion_window_s: float = 0.17
+    #: C9 "≈": | |Δo| - |Δh| | <= sigma_motion * max(|Δo|, |Δh|) + noise floor.
+    sigma_motion: float = 0.5
+    #: Noise floor of displacements: 3D metres / 2D relative to s (per motion window).
+    motion_floor_m: float = 0.01
+    motion_floor_rel: float = 0.06
+    #: An object counts as picked when it leaves its resting place by at least this much.
+    lift_m: float = 0.05
+    lift_rel: float = 0.35
+    #: C10 tilt: the box diagonal's elevation angle differs from its resting value by >= this (deg).
+    sigma_angle_deg: float = 15.0
+    #: Minimum fraction of a pour segment that must be tilted (C10).
+    min_tilt_fraction: float = 0.3
+    #: C12 "x_active ≈ x_passive": horizontal gap between the boxes (box mode) or between the
+    #: centroids (centroid mode) within sigma_above; 3D metres / 2D relative to s.
+    sigma_above_m: float = 0.10
+    sigma_above_rel: float = 0.35
+    #: C11 on-table: the table region T grows by this margin around the objects' resting boxes.
+    table_margin_m: float = 0.10
+    table_margin_rel: float = 1.0
+    #: C11 in 3D: the object's underside within this of the table height (metres).
+    table_height_tol_m: float = 0.04
+    #: Minimum length of a during-hold action (pour, stir) in seconds.
+    min_during_s: float = 0.5
+
+    @classmethod
+    def load(cls, path: str | Path | None) -> "Params":
+        """Parameters from a YAML mapping (unknown keys are an error); defaults when ``path`` is None."""
+        if path is None:
+            return cls()
+        p = Path(path)
+        try:
+            node = yaml.compose(p.read_text(encoding="utf-8"), Loader=yaml.SafeLoader)
+        except FileNotFoundError:
+            raise InputError("file not found", path=str(p)) from None
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            raise InputError(f"invalid YAML: {getattr(exc, 'problem', exc)}", path=str(p),
+                             line=mark.line + 1 if mark else None) from None
+        if node is None:
+            return cls()
+        if not isinstance(node, yaml.MappingNode):
+            raise InputError("parameters must be a mapping", path=str(p), line=node.start_mark.line + 1)
+        known = {f.name: f for f in fields(cls)}
+        values: dict[str, Any] = {}
+        for k, v in node.value:
+            line = k.start_mark.line + 1
+            if not isinstance(k, yaml.ScalarNode) or k.value not in known:
+                raise InputError(f"unknown parameter {getattr(k, 'value', k)!r}", path=str(p), line=line,
+                                 expected=f"one of {sorted(known)}")
+            if not isinstance(v, yaml.ScalarNode) or v.tag.startswith("tag:yaml.org,2002:python"):
+                raise InputError(f"parameter {k.value!r} must be a plain value", path=str(p), line=line)
+            ftype = known[k.value].type
+            try:
+                values[k.value] = str(v.value) if ftype in ("str", str) else float(v.value)
+            except ValueError:
+                raise InputError(f"parameter {k.value!r}: {v.value!r} is not a number", path=str(p),
+                                 line=line) from None
+        params = cls(**values)
+        if params.distance not in ("box", "centroid"):
+            raise InputError(f"distance must be 'box' or 'centroid', got {params.distance!r}", path=str(p))
+        return params
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **kw: Any) -> "Params":
+        return dataclasses.replace(self, **kw)
+
+
+#: The paper's rules as published: hand-to-centroid distance, fixed thresholds.
+PAPER_BASELINE = Params(distance="centroid")

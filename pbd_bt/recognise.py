@@ -1,0 +1,433 @@
+"""Recognise actions (pick, place, pour, user actions) from a :class:`Demonstration`.
+
+Method (Memmesheimer et al., with the constraints of :mod:`pbd_bt.constraints`):
+
+1. initial scene analysis (:func:`pbd_bt.scene.analyse_scene`): table T, resting boxes, active /
+   passive objects and affordances from the ontology;
+2. per hand h and active object o, *hold episodes*: runs of C5 (gaps bridged) of at least th_n
+   frames (C7) in which the object moves with the hand (C9 on at least th_n frames) and leaves
+   its resting place by ``lift``. One hand holds one object at a time: overlapping candidates for
+   the same hand keep the object that moved most with it. Episodes of the same (h, o) split by a
+   tracking loss are merged when the object did not come to rest in between;
+3. action definitions (built-in ``pbd_bt/data/actions.yaml`` plus user files, same format)
+   turn episodes into actions: ``hold_start`` (pick), ``hold_end`` (place), ``during_hold``
+   (pour, or a user's stir);
+4. activities from a grammar file (:mod:`pbd_bt.activities`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .actions import Action, ActionSequence
+from .activities import ActivityRule, load_grammar, match_activities
+from .constraints import (CONSTRAINTS, C5Near, C6Far, C9MovesWithHand, C11OnTable, FrameData,
+                          Moving, close_gaps, min_run, runs)
+from .demo import Demonstration
+from .errors import InputError
+from .params import Params
+from .resources import package_data
+from .scene import SceneAnalysis, analyse_scene
+from .yamlutil import load_yaml
+
+DEFS_FORMAT = "pbd_bt.action_defs/1"
+PHASES = ("hold_start", "hold_end", "during_hold")
+
+
+# ---------------------------------------------------------------------------------------------
+# action definitions
+
+
+@dataclass(frozen=True)
+class RoleSpec:
+    """Requirements on an object role: g_m (None = either) and affordances (C3/C4)."""
+
+    active: bool | None = None
+    affordances: tuple[str, ...] = ()
+
+    def accepts(self, info) -> bool:
+        if info.cls is None:
+            return False
+        if self.active is not None and info.active != self.active:
+            return False
+        return all(info.affords(a) for a in self.affordances)
+
+    def constraint_ids(self, role: str) -> list[str]:
+        ids = []
+        if role == "object":
+            if self.active:
+                ids.append("C1")
+            if self.affordances:
+                ids.append("C3")
+        else:
+            if self.active is False:
+                ids.append("C2")
+            if self.affordances:
+                ids.append("C4")
+        return ids
+
+
+@dataclass(frozen=True)
+class ActionDef:
+    name: str
+    phase: str
+    object: RoleSpec
+    target: RoleSpec | None = None
+    frame_constraints: tuple[str, ...] = ()
+    coverage: tuple[tuple[str, float], ...] = ()
+    min_duration_s: float = 0.0
+    source: str = ""
+
+
+def parse_action_defs(text: str, path: str) -> list[ActionDef]:
+    data, lines = load_yaml(text, path)
+    if not isinstance(data, dict):
+        raise InputError("action definitions must be a mapping", path=path, line=1)
+    extra = set(data) - {"format", "actions"}
+    if extra:
+        raise InputError(f"unknown keys {sorted(extra)}", path=path, line=lines.get((sorted(extra)[0],)),
+                         expected="format, actions")
+    if data.get("format") != DEFS_FORMAT:
+        raise InputError(f"format is {data.get('format')!r}", path=path, line=lines.get(("format",), 1),
+                         expected=f"'{DEFS_FORMAT}'")
+    acts = data.get("actions")
+    if not isinstance(acts, dict) or not acts:
+        raise InputError("'actions' must be a non-empty mapping", path=path, line=lines.get(("actions",)))
+    out = []
+    for name, spec in acts.items():
+        at = ("actions", name)
+        ln = lines.get(at)
+
+        def err(msg: str, key: str | None = None, expected: str | None = None) -> InputError:
+            return InputError(f"action {name!r}: {msg}", path=path,
+                              line=lines.get(at + (key,), ln) if key else ln, expected=expected)
+
+        if not isinstance(spec, dict):
+            raise err("must be a mapping")
+        allowed = {"phase", "object", "target", "frame_constraints", "coverage", "min_duration_s"}
+        for k in spec:
+            if k not in allowed:
+                raise err(f"unknown key {k!r}", k, f"one of {sorted(allowed)}")
+        phase = spec.get("phase")
+        if phase not in PHASES:
+            raise err(f"phase {phase!r}", "phase", f"one of {list(PHASES)}")
+
+        def role(key: str) -> RoleSpec | None:
+            r = spec.get(key)
+            if r is None:
+                return None
+            if not isinstance(r, dict) or set(r) - {"active", "affordances"}:
+                raise err(f"{key} must be a mapping with 'active' and/or 'affordances'", key)
+            act = r.get("active")
+            if act not in (None, True, False):
+                raise err(f"{key}.active must be true, false or absent", key)
+            aff = r.get("affordances") or []
+            if not isinstance(aff, list) or not all(isinstance(a, str) for a in aff):
+                raise err(f"{key}.affordances must be a list of names", key)
+            return RoleSpec(act, tuple(aff))
+
+        obj = role("object") or RoleSpec()
+        tgt = role("target")
+        fc = spec.get("frame_constraints") or []
+        cov = spec.get("coverage") or {}
+        if not isinstance(fc, list) or not isinstance(cov, dict):
+            raise err("frame_constraints must be a list and coverage a mapping")
+        for cid in list(fc) + list(cov):
+            if cid not in CONSTRAINTS or cid in ("C1", "C2", "C3", "C4"):
+                raise err(f"unknown frame constraint {cid!r}", None,
+                          f"one of {[c for c in CONSTRAINTS if c not in ('C1', 'C2', 'C3', 'C4')]}")
+            needs_p = "p" in CONSTRAINTS[cid].roles
+            if needs_p and tgt is None:
+                raise err(f"constraint {cid} needs a target role")
+        for cid, frac in cov.items():
+            if not isinstance(frac, (int, float)) or not 0 <= frac <= 1:
+                raise err(f"coverage of {cid} must be a fraction 0..1", "coverage")
+        if phase == "during_hold" and not fc and not cov:
+            raise err("during_hold needs frame_constraints or coverage")
+        mind = spec.get("min_duration_s", 0.0)
+        if not isinstance(mind, (int, float)) or mind < 0:
+            raise err("min_duration_s must be a non-negative number", "min_duration_s")
+        out.append(ActionDef(str(name), phase, obj, tgt, tuple(fc), tuple(cov.items()), float(mind), path))
+    return out
+
+
+def load_action_defs(paths: Iterable[str | Path] = ()) -> list[ActionDef]:
+    """The built-in definitions followed by user files; a user action may not reuse a built-in name."""
+    defs: dict[str, ActionDef] = {}
+    for i, p in enumerate([package_data("actions.yaml"), *paths]):
+        p = Path(p)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise InputError("action definition file not found", path=str(p)) from None
+        for d in parse_action_defs(text, str(p)):
+            if d.name in defs:
+                raise InputError(f"action {d.name!r} is already defined in {defs[d.name].source}", path=str(p))
+            defs[d.name] = d
+    return list(defs.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# hold episodes
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Hand ``hand`` holds ``obj`` from ``start`` to ``end`` (inclusive frame positions)."""
+
+    hand: str
+    obj: str
+    start: int
+    end: int
+    lifted_at: int | None      # first frame the object is away from its starting rest
+    settled_at: int            # last frame the object is away from its final rest
+    motion_frames: int         # frames with C9
+    max_disp: float
+    starts_at_rest: bool       # the episode begins with the object resting (a pick is visible)
+    near_fraction: float
+
+
+def _rest_centroid(c: np.ndarray, lo: int, hi: int) -> np.ndarray | None:
+    seg = c[max(lo, 0):max(hi, 0) + 1]
+    seg = seg[np.isfinite(seg).all(axis=1)]
+    return None if len(seg) == 0 else np.median(seg, axis=0)
+
+
+def find_episodes(fd: FrameData) -> list[Episode]:
+    """All hold episodes, one object per hand at a time."""
+    cands: list[Episode] = []
+    n = fd.n
+    settle = max(2, fd.th_n // 2)
+    for h in fd.hands:
+        for o, info in fd.scene.objects.items():
+            if info.cls is None or not info.active:
+                continue
+            near = close_gaps(C5Near().evaluate(fd, h=h, o=o), fd.gap)
+            near = min_run(near, fd.th_n)  # C7
+            if not near.any():
+                continue
+            c9 = C9MovesWithHand().evaluate(fd, h=h, o=o)
+            c = fd.centroids[o]
+            for s, e in zip(*runs(near)):
+                start_rest = _rest_centroid(c, s - settle, s + settle)
+                end_rest = _rest_centroid(c, e - settle, e + settle)
+                if start_rest is None or end_rest is None:
+                    continue
+                seg = c[s:e + 1]
+                disp0 = np.linalg.norm(seg - start_rest, axis=1)
+                disp1 = np.linalg.norm(seg - end_rest, axis=1)
+                moved = int(np.count_nonzero(c9[s:e + 1]))
+                maxd = float(np.nanmax(disp0)) if np.isfinite(disp0).any() else 0.0
+                if moved < fd.th_n or maxd < fd.lift:
+                    continue
+                with np.errstate(invalid="ignore"):
+                    away0 = np.nonzero(disp0 >= fd.lift)[0]
+                    away1 = np.nonzero(disp1 >= fd.lift)[0]
+                # the pick is visible only if the object rested when the contact began
+                head = c[s:min(e, s + fd.th_n) + 1]
+                head = head[np.isfinite(head).all(axis=1)]
+                at_rest = bool(len(head)) and \
+                    float(np.max(np.linalg.norm(head - start_rest, axis=1))) < fd.lift and \
+                    bool(C11OnTable().evaluate(fd, o=o)[s:s + fd.th_n + 1].any())
+                cands.append(Episode(
+                    hand=h, obj=o, start=int(s), end=int(e),
+                    lifted_at=int(s + away0[0]) if len(away0) else None,
+                    settled_at=int(s + away1[-1]) if len(away1) else int(e),
+                    motion_frames=moved, max_disp=maxd, starts_at_rest=at_rest,
+                    near_fraction=float(np.mean(near[s:e + 1]))))
+    cands = _merge_split(fd, cands)
+    # one object per hand at a time: drop a candidate overlapping a stronger one of the same hand
+    cands.sort(key=lambda ep: (-ep.motion_frames * ep.max_disp, ep.start))
+    kept: list[Episode] = []
+    for ep in cands:
+        if any(k.hand == ep.hand and k.start <= ep.end and ep.start <= k.end for k in kept):
+            continue
+        kept.append(ep)
+    kept.sort(key=lambda ep: (ep.start, ep.hand))
+    return kept
+
+
+def _merge_split(fd: FrameData, eps: list[Episode]) -> list[Episode]:
+    """Merge consecutive episodes of one (hand, object) when the object never rested between."""
+    eps = sorted(eps, key=lambda e: (e.hand, e.obj, e.start))
+    out: list[Episode] = []
+    for ep in eps:
+        if out and out[-1].hand == ep.hand and out[-1].obj == ep.obj:
+            prev = out[-1]
+            a, b = prev.end + 1, ep.start - 1
+            if b >= a:
+                on = C11OnTable().evaluate(fd, o=ep.obj)[a:b + 1]
+                still = ~Moving().evaluate(fd, o=ep.obj)[a:b + 1]
+                rested = min_run(on & still, fd.th_n).any()
+            else:
+                rested = False
+            if not rested:
+                out[-1] = Episode(prev.hand, prev.obj, prev.start, ep.end,
+                                  prev.lifted_at if prev.lifted_at is not None else ep.lifted_at,
+                                  ep.settled_at, prev.motion_frames + ep.motion_frames,
+                                  max(prev.max_disp, ep.max_disp), prev.starts_at_rest,
+                                  (prev.near_fraction + ep.near_fraction) / 2)
+                continue
+        out.append(ep)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# actions from episodes
+
+
+@dataclass
+class Recognition:
+    """Everything the recogniser computed (for reports and plots), besides the ActionSequence."""
+
+    sequence: ActionSequence
+    scene: SceneAnalysis
+    frame_data: FrameData
+    episodes: list[Episode]
+    rejected: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _hold_start(fd: FrameData, ep: Episode, d: ActionDef) -> Action | None:
+    if not ep.starts_at_rest or ep.lifted_at is None:
+        return None
+    end = max(ep.lifted_at, ep.start + fd.th_n - 1)
+    c9 = C9MovesWithHand().evaluate(fd, h=ep.hand, o=ep.obj)[ep.start:ep.end + 1]
+    conf = float(np.clip(0.5 * ep.near_fraction + 0.5 * min(1.0, ep.max_disp / (2 * fd.lift)), 0, 1))
+    conf *= 0.8 + 0.2 * min(1.0, float(c9.sum()) / max(1, 2 * fd.th_n))
+    cons = d.object.constraint_ids("object") + ["C5", "C7", "C9"]
+    return Action(d.name, ep.hand, ep.obj, None, ep.start, int(end), round(conf, 3), tuple(cons))
+
+
+def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, str | None]:
+    """Place: the object stops moving with the hand (not C9), rests on the table (C11), and the
+    hand leaves it (C6, C8). A hand that lingers beside the object after putting it down is
+    common: C6 is then looked for within two seconds and only lowers the confidence if absent."""
+    n = fd.n
+    c9 = C9MovesWithHand().evaluate(fd, h=ep.hand, o=ep.obj)
+    moving = np.nonzero(c9[ep.start:ep.end + 1])[0]
+    last_motion = ep.start + int(moving[-1]) if len(moving) else ep.end
+    release = min(ep.end, max(last_motion, ep.settled_at) + fd.th_n)
+    if release >= n - 1:
+        return None, "demonstration ends while holding"
+    cons = d.object.constraint_ids("object")
+    after = slice(release + 1, min(n, release + 1 + max(fd.th_n, int(fd.demo.fps))))
+    if C9MovesWithHand().evaluate(fd, h=ep.hand, o=ep.obj)[after].mean() > 0.5 \
+            or Moving().evaluate(fd, o=ep.obj)[after].mean() > 0.5:
+        return None, "object keeps moving after release (C9)"
+    cons.append("not C9")
+    on = C11OnTable().evaluate(fd, o=ep.obj)[after]
+    if on.mean() < 0.5:
+        return None, "object is not on the table after release (C11)"
+    look = slice(release + 1, min(n, max(ep.end, release) + 1 + 2 * int(fd.demo.fps)))
+    far = C6Far().evaluate(fd, h=ep.hand, o=ep.obj)[look]
+    conf = 0.6 + 0.4 * float(on.mean())
+    if far.any():
+        cons.append("C6")
+        if min_run(far, fd.th_n).any():
+            cons.append("C8")
+    else:
+        conf *= 0.7
+    cons.append("C11")
+    start = min(ep.settled_at, release)
+    if release - start + 1 < fd.th_n:
+        start = max(ep.start, release - fd.th_n + 1)
+    end = ep.end if far.any() else release
+    return Action(d.name, ep.hand, ep.obj, None, int(start), int(max(end, release)), round(conf, 3),
+                  tuple(cons)), None
+
+
+def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episode]) -> list[Action]:
+    s, e = ep.start, ep.end
+    targets = [None] if d.target is None else [
+        p for p, info in fd.scene.objects.items()
+        if p != ep.obj and d.target.accepts(info)
+        # an object held at the same time by the other hand is not a passive target
+        and not any(o.obj == p and o.start <= e and s <= o.end for o in hands_eps)]
+    min_len = max(fd.th_n, int(round(d.min_duration_s * fd.demo.fps)))
+    best: list[Action] = []
+    best_frames = 0
+    for p in targets:
+        roles = {"h": ep.hand, "o": ep.obj} | ({"p": p} if p else {})
+        mask = np.ones(e - s + 1, bool)
+        for cid in d.frame_constraints:
+            mask &= CONSTRAINTS[cid]().evaluate(fd, **roles)[s:e + 1]
+        mask = min_run(close_gaps(mask, fd.gap), min_len)
+        cov_arrays = {cid: CONSTRAINTS[cid]().evaluate(fd, **roles)[s:e + 1] for cid, _ in d.coverage}
+        acts = []
+        for a, b in zip(*runs(mask)):
+            ok = True
+            scores = []
+            for cid, frac in d.coverage:
+                got = float(np.mean(cov_arrays[cid][a:b + 1]))
+                scores.append(min(1.0, got / max(frac, 1e-6)))
+                ok &= got >= frac
+            if not ok:
+                continue
+            cons = d.object.constraint_ids("object") + (d.target.constraint_ids("target") if d.target else [])
+            cons += ["C9"] if "C9" not in d.frame_constraints else []
+            cons += list(d.frame_constraints) + [cid for cid, _ in d.coverage if cid not in d.frame_constraints]
+            conf = float(np.clip(0.7 + 0.3 * (np.mean(scores) if scores else 1.0), 0, 1))
+            acts.append(Action(d.name, ep.hand, ep.obj, p, int(s + a), int(s + b), round(conf, 3),
+                               tuple(dict.fromkeys(cons))))
+        frames = sum(x.end_frame - x.start_frame + 1 for x in acts)
+        if frames > best_frames:
+            best, best_frames = acts, frames
+    return best
+
+
+def recognise(demo: Demonstration, ontology=None, params: Params | None = None, *,
+              action_files: Sequence[str | Path] = (), grammar: str | Path | None = None,
+              defs: Sequence[ActionDef] | None = None,
+              rules: Sequence[ActivityRule] | None = None) -> Recognition:
+    """Recognise the actions of ``demo``. ``ontology`` defaults to the bundled kitchen ontology."""
+    params = params or Params()
+    if ontology is None:
+        from .ontology import Ontology
+        ontology = Ontology.load()
+    defs = list(defs) if defs is not None else load_action_defs(action_files)
+    rules = list(rules) if rules is not None else load_grammar(grammar)
+    scene = analyse_scene(demo, ontology, params)
+    fd = FrameData.build(demo, scene, params)
+    episodes = find_episodes(fd)
+    actions: list[Action] = []
+    rejected: list[dict[str, Any]] = []
+    for ep in episodes:
+        info = scene.objects[ep.obj]
+        same_hand_others = [x for x in episodes if x.hand != ep.hand]
+        for d in defs:
+            if not d.object.accepts(info):
+                continue
+            if d.phase == "hold_start":
+                a = _hold_start(fd, ep, d)
+                if a:
+                    actions.append(a)
+            elif d.phase == "hold_end":
+                a, why = _hold_end(fd, ep, d)
+                if a:
+                    actions.append(a)
+                else:
+                    rejected.append({"action": d.name, "hand": ep.hand, "object": ep.obj,
+                                     "frames": [ep.start, ep.end], "why": why})
+            else:
+                actions.extend(_during(fd, ep, d, same_hand_others))
+    # map positions back to the input's own frame indices
+    fr = demo.frames
+    actions = [Action(a.action, a.hand, a.object, a.target, int(fr[a.start_frame]), int(fr[a.end_frame]),
+                      a.confidence, a.constraints) for a in actions]
+    actions.sort(key=lambda a: (a.start_frame, a.hand, a.action))
+
+    def is_a(instance: str, cls: str) -> bool:
+        c = scene.objects.get(instance)
+        if c is None or c.cls is None:
+            return False
+        return c.cls == cls or cls in ontology.ancestors(c.cls)
+
+    activities = match_activities(actions, rules, is_a)
+    seq = ActionSequence(source=demo.source, fps=demo.fps, actions=tuple(actions),
+                         activities=tuple(activities),
+                         objects={k: v.cls for k, v in scene.objects.items()})
+    return Recognition(seq, scene, fd, episodes, rejected)
