@@ -22,7 +22,6 @@ available as arrays for reporting. "≈" holds within the σ parameters.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable, ClassVar
 
@@ -92,6 +91,16 @@ def fill_short_nan_gaps(a: np.ndarray, max_gap: int) -> np.ndarray:
     fill = np.cumsum(delta[:-1]) > 0
     a[fill] = filled[fill]
     return a
+
+
+def diagonal_angle(box: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(F, 2D) boxes -> (F,) elevation angle (deg) of the diagonal v = max corner - min corner."""
+    d = box.shape[1] // 2
+    v = box[:, d:] - box[:, :d]
+    u = np.abs(up)
+    vert = v @ u
+    horiz = np.max(np.abs(v - vert[:, None] * u), axis=1)
+    return np.degrees(np.arctan2(vert, horiz))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -176,14 +185,12 @@ class FrameData:
         return self.box_distance(hand, obj)
 
     def diagonal_angle(self, obj: str) -> np.ndarray:
-        """(F,) elevation angle (deg) of the box diagonal v: atan2(vertical, horizontal extent)."""
-        b = self.boxes[obj]
-        d = b.shape[1] // 2
-        v = b[:, d:] - b[:, :d]
-        up = np.abs(self.scene.up)
-        vert = v @ up
-        horiz = np.linalg.norm(v - vert[:, None] * up, axis=1)
-        return np.degrees(np.arctan2(vert, horiz))
+        """(F,) elevation angle (deg) of the box diagonal v: atan2(vertical, horizontal extent).
+
+        In 3D the horizontal extent is the larger of the two horizontal sides: a tilt widens the
+        box along one of them, and the other (often the noisy depth side) would only dilute it.
+        """
+        return diagonal_angle(self.boxes[obj], self.scene.up)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -329,12 +336,7 @@ class C10Rotated(Constraint):
 
     def evaluate(self, fd, *, o, **_):
         ang = fd.diagonal_angle(o)
-        rest = fd.scene.rest[o]
-        d = len(rest) // 2
-        v = rest[d:] - rest[:d]
-        up = np.abs(fd.scene.up)
-        vert = float(v @ up)
-        ref = math.degrees(math.atan2(vert, float(np.linalg.norm(v - vert * up))))
+        ref = float(diagonal_angle(fd.scene.rest[o][None], fd.scene.up)[0])
         with np.errstate(invalid="ignore"):
             return np.abs(ang - ref) > fd.params.sigma_angle_deg
 

@@ -102,4 +102,6 @@ class Params:
 
 
 #: The paper's rules as published: hand-to-centroid distance, fixed thresholds.
-PAPER_BASELINE = Params(distance="centroid")
+#: th_d is larger than the improved recogniser's because it is measured to the centroid: a hand
+#: grasping a cup is about half the cup's width plus the wrist's offset from the centroid.
+PAPER_BASELINE = Params(distance="centroid", th_d_m=0.12, th_d_rel=0.8)

@@ -1,0 +1,124 @@
+"""``pbd-bt import``, ``pbd-bt recognise``, ``pbd-bt evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _input_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("path", help="*.demo.json, a KIT Bimanual take folder, or an OpenPose JSON folder")
+    p.add_argument("--format", choices=["demo", "kit-bimacs", "openpose"], help="input format (autodetected)")
+    p.add_argument("--detections", help="COCO results JSON with object detections (OpenPose input)")
+    p.add_argument("--classes", help="category id -> name file for --detections")
+    p.add_argument("--fps", type=float, help="frame rate where the input carries none")
+    p.add_argument("--units", choices=["m", "mm"], help="3D units (detected from the data otherwise)")
+    p.add_argument("--up-axis", choices=["+x", "-x", "+y", "-y", "+z", "-z"],
+                   help="vertical axis of 3D data (detected from the data otherwise)")
+    p.add_argument("--project-2d", action="store_true",
+                   help="KIT: project 3D boxes to 2D image boxes with the recording's intrinsics")
+
+
+def _load(args):
+    from ..observe.load import load_input
+    return load_input(args.path, args.format, fps=args.fps, units=args.units, up_axis=args.up_axis,
+                      project_2d=args.project_2d, detections=args.detections, classes=args.classes)
+
+
+def cmd_import(args) -> int:
+    demo = _load(args)
+    demo.save(args.output)
+    print(f"{args.output}: {demo.summary()}")
+    return 0
+
+
+def cmd_recognise(args) -> int:
+    from ..ontology import Ontology
+    from ..params import PAPER_BASELINE, Params
+    from ..recognise import recognise
+    demo = _load(args)
+    params = PAPER_BASELINE if args.paper else Params.load(args.params)
+    onto = Ontology.load(args.ontology) if args.ontology else Ontology.load()
+    rec = recognise(demo, onto, params, action_files=args.actions or (), grammar=args.grammar)
+    seq = rec.sequence
+    out = args.output or (Path(args.path).name.replace(".demo.json", "") + ".actions.json")
+    seq.save(out)
+    print(f"{demo.summary()}")
+    print(f"active: {', '.join(rec.scene.active) or '-'}; passive: {', '.join(rec.scene.passive) or '-'}")
+    for i, a in enumerate(seq.actions):
+        tgt = f" -> {a.target}" if a.target else ""
+        print(f"  [{i}] {a.action:<6} {a.hand:<5} {a.object}{tgt}  frames {a.start_frame}-{a.end_frame}"
+              f"  conf {a.confidence:.2f}  [{' '.join(a.constraints)}]")
+    for act in seq.activities:
+        print(f"  activity {act.name}: actions {list(act.actions)}")
+    if not seq.actions:
+        print("  no actions recognised")
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from ..actions import load_actions
+    from ..evaluate import evaluate, format_tables, load_truth
+    from ..fileio import write_json_atomic
+    from ..ontology import Ontology
+    preds = [Path(p) for p in args.pred]
+    truths = [Path(t) for t in args.truth]
+    if len(truths) == 1 and truths[0].is_dir():
+        tdir = truths[0]
+        truths = []
+        for p in preds:
+            seq = load_actions(p)
+            name = Path(seq.source).name or p.name.split(".")[0]
+            cand = tdir / f"{name}.json"
+            if not cand.exists():
+                from ..errors import InputError
+                raise InputError(f"no ground truth {cand.name} for {p}", path=str(tdir))
+            truths.append(cand)
+    if len(truths) != len(preds):
+        from ..errors import InputError
+        raise InputError(f"{len(preds)} predictions but {len(truths)} ground-truth files",
+                         expected="one --truth per prediction, or a folder")
+    onto = Ontology.load()
+    pairs = []
+    for p, t in zip(preds, truths):
+        seq = load_actions(p)
+        pairs.append((seq, load_truth(t, seq.fps), p.name))
+    res = evaluate(pairs, onto.resolve, args.only)
+    if args.json:
+        data = res.to_json(onto.resolve)
+        if args.json == "-":
+            json.dump(data, sys.stdout, indent=1)
+            print()
+        else:
+            write_json_atomic(args.json, data)
+    if args.json != "-":
+        print(format_tables(res, onto.resolve))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("import", help="convert tracks (KIT, OpenPose+detections) to a *.demo.json")
+    _input_args(p)
+    p.add_argument("-o", "--output", required=True, help="output *.demo.json")
+    p.set_defaults(func=cmd_import)
+
+    p = sub.add_parser("recognise", aliases=["recognize"], help="recognise actions in a demonstration")
+    _input_args(p)
+    p.add_argument("-o", "--output", help="output *.actions.json (default: <input name>.actions.json)")
+    p.add_argument("--params", help="recogniser parameters YAML (see pbd_bt/params.py)")
+    p.add_argument("--paper", action="store_true", help="the paper's rules as published (centroid distance)")
+    p.add_argument("--actions", action="append", help="extra action definition file (repeatable)")
+    p.add_argument("--grammar", help="activity grammar file")
+    p.add_argument("--ontology", help="OWL ontology (default: ontology/kitchen.owl)")
+    p.set_defaults(func=cmd_recognise, command="recognise")
+
+    p = sub.add_parser("evaluate", help="compare *.actions.json with ground truth")
+    p.add_argument("pred", nargs="+", help="*.actions.json file(s)")
+    p.add_argument("--truth", nargs="+", required=True,
+                   help="ground truth file(s) in the same order, or a folder of take_N.json")
+    p.add_argument("--only", nargs="+", help="restrict to these actions (e.g. pick place pour)")
+    p.add_argument("--json", nargs="?", const="-", help="write the results as JSON (to a file, or - for stdout)")
+    p.set_defaults(func=cmd_evaluate)

@@ -1,0 +1,162 @@
+"""Synthetic demonstration streams with ground truth (for tests, benchmarks and robustness charts).
+
+A scripted "demonstrator" performs pick → (pour into a target) → place with one hand, in 2D
+pixels (image y down) or 3D metres (camera-like frame, y down). Factors a demonstrator varies:
+speed, hand used, tracker noise, dropped detections, occlusion gaps, and a large object whose
+box centroid is far from the grasp point (the paper's watering-can failure).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .actions import Action
+from .demo import Demonstration, HandTrack, ObjectTrack
+
+
+@dataclass(frozen=True)
+class Script:
+    dim: int = 2
+    fps: float = 30.0
+    hand: str = "right"
+    speed: float = 1.0            # 2 = twice as fast
+    noise: float = 0.0            # positional noise, fraction of the object size
+    drop_rate: float = 0.0        # probability a frame's object box is missing
+    occlusion: int = 0            # frames of a gap in the held object's track mid-carry
+    large: bool = False           # a tall object held at its side (centroid far from the hand)
+    pour: bool = True
+    active_label: str = "cup"
+    target_label: str = "bowl"
+    distractor_label: str | None = "bottle"
+    seed: int = 0
+
+
+def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
+    """Return a demonstration and its ground-truth actions (frames inclusive)."""
+    rng = np.random.default_rng(script.seed)
+    s = 1.0 / script.speed
+    # phase durations in seconds: idle, reach, grasp+lift, carry, pour, carry back, place, retreat
+    dur = np.array([0.8, 1.0, 0.8, 1.0, 1.5 if script.pour else 0.0, 1.0, 0.8, 1.0]) * s
+    fps = script.fps
+    bounds = np.concatenate([[0], np.cumsum(np.round(dur * fps).astype(int))])
+    n = int(bounds[-1]) + int(fps)
+    unit = 100.0 if script.dim == 2 else 0.1  # 1 "unit" = 100 px or 10 cm
+    size = np.array([0.6, 1.0]) * unit if not script.large else np.array([1.2, 2.4]) * unit
+    tsize = np.array([1.6, 0.8]) * unit
+    table_y = 5.0 * unit  # y down: larger = lower
+    obj_home = np.array([2.0 * unit, table_y - size[1] / 2])
+    tgt = np.array([6.0 * unit, table_y - tsize[1] / 2])
+    hand_home = np.array([3.0 * unit, table_y - 3.0 * unit])
+    above_tgt = np.array([tgt[0] - 0.4 * unit, tgt[1] - tsize[1] / 2 - size[1] / 2 - 0.5 * unit])
+
+    t = np.arange(n)
+    obj = np.tile(obj_home, (n, 1)).astype(float)
+    hand = np.tile(hand_home, (n, 1)).astype(float)
+    tilt = np.zeros(n)  # radians
+    grip_off = np.array([size[0] / 2 + 0.15 * unit, 0.0]) if not script.large else \
+        np.array([size[0] / 2 + 0.1 * unit, -0.2 * size[1]])
+    grip_off = -grip_off if script.hand == "left" else grip_off
+    lift_pos = obj_home - np.array([0, 1.0 * unit])
+
+    def seg(k):
+        return (t >= bounds[k]) & (t < bounds[k + 1])
+
+    def ramp(k):
+        a, b = bounds[k], bounds[k + 1]
+        return np.clip((t - a) / max(1, b - a), 0, 1)
+
+    # reach: hand moves to the object's grasp point
+    r = ramp(1)[:, None]
+    grasp_pt = obj_home + grip_off
+    hand[seg(1)] = ((1 - r) * hand_home + r * grasp_pt)[seg(1)]
+    # lift
+    r = ramp(2)[:, None]
+    obj[seg(2)] = ((1 - r) * obj_home + r * lift_pos)[seg(2)]
+    # carry to above target
+    r = ramp(3)[:, None]
+    obj[seg(3)] = ((1 - r) * lift_pos + r * above_tgt)[seg(3)]
+    if script.pour:
+        obj[seg(4)] = above_tgt
+        tilt[seg(4)] = np.sin(np.pi * ramp(4)[seg(4)]) * np.radians(80)
+    after_pour = bounds[5]
+    r = ramp(5)[:, None]
+    obj[seg(5)] = ((1 - r) * above_tgt + r * lift_pos)[seg(5)]
+    r = ramp(6)[:, None]
+    obj[seg(6)] = ((1 - r) * lift_pos + r * obj_home)[seg(6)]
+    for k in (2, 3, 4, 5, 6):
+        hand[seg(k)] = obj[seg(k)] + grip_off
+    r = ramp(7)[:, None]
+    hand[seg(7)] = ((1 - r) * grasp_pt + r * hand_home)[seg(7)]
+    hand[t >= bounds[8]] = hand_home
+
+    # boxes: a rotated rectangle's axis-aligned box
+    w = size[0] * np.abs(np.cos(tilt)) + size[1] * np.abs(np.sin(tilt))
+    h = size[0] * np.abs(np.sin(tilt)) + size[1] * np.abs(np.cos(tilt))
+    box = np.stack([obj[:, 0] - w / 2, obj[:, 1] - h / 2, obj[:, 0] + w / 2, obj[:, 1] + h / 2], 1)
+    tbox = np.tile([tgt[0] - tsize[0] / 2, tgt[1] - tsize[1] / 2, tgt[0] + tsize[0] / 2, tgt[1] + tsize[1] / 2], (n, 1))
+    dbox = None
+    if script.distractor_label:
+        dpos = np.array([9.0 * unit, table_y - 0.5 * unit])
+        dbox = np.tile([dpos[0] - 0.3 * unit, dpos[1] - 0.5 * unit, dpos[0] + 0.3 * unit, dpos[1] + 0.5 * unit], (n, 1))
+    if script.noise:
+        sd = script.noise * unit
+        box = box + rng.normal(0, sd, box.shape)
+        tbox = tbox + rng.normal(0, sd, tbox.shape)
+        hand = hand + rng.normal(0, sd, hand.shape)
+        box[:, 2:] = np.maximum(box[:, 2:], box[:, :2] + 1e-3)
+        tbox[:, 2:] = np.maximum(tbox[:, 2:], tbox[:, :2] + 1e-3)
+    if script.drop_rate:
+        drop = rng.random(n) < script.drop_rate
+        box[drop] = np.nan
+    if script.occlusion:
+        mid = (bounds[3] + bounds[4]) // 2
+        box[mid:mid + script.occlusion] = np.nan
+
+    def lift3(b2: np.ndarray, depth: float, thick: float) -> np.ndarray:
+        """2D boxes (x, y) -> 3D camera-like boxes with a constant depth slab."""
+        z0 = np.full(len(b2), depth - thick / 2)
+        return np.stack([b2[:, 0], b2[:, 1], z0, b2[:, 2], b2[:, 3], z0 + thick], 1)
+
+    objects = {f"{script.active_label}_1": (script.active_label, box),
+               f"{script.target_label}_1": (script.target_label, tbox)}
+    if dbox is not None:
+        objects[f"{script.distractor_label}_1"] = (script.distractor_label, dbox)
+    if script.dim == 3:
+        # depth of each object's box = its resting width (round objects)
+        objects = {k: (lab, lift3(b, 1.0, float(np.nanmedian(b[:5, 2] - b[:5, 0])))) for k, (lab, b) in objects.items()}
+        hand3 = np.c_[hand, np.full(n, 1.0)]
+        hands = {script.hand: HandTrack(script.hand, hand3)}
+        other = "left" if script.hand == "right" else "right"
+        hands[other] = HandTrack(other, np.tile([0.9, 0.2, 1.1], (n, 1)))
+        demo = Demonstration("synthetic", fps, np.arange(n), 3, "m", (0.0, -1.0, 0.0), hands,
+                             {k: ObjectTrack(k, lab, b) for k, (lab, b) in objects.items()},
+                             meta={"script": script.__dict__})
+    else:
+        other = "left" if script.hand == "right" else "right"
+        hands = {script.hand: HandTrack(script.hand, hand),
+                 other: HandTrack(other, np.tile([9.0 * unit, 1.0 * unit], (n, 1)))}
+        demo = Demonstration("synthetic", fps, np.arange(n), 2, "px", (0.0, -1.0), hands,
+                             {k: ObjectTrack(k, lab, b) for k, (lab, b) in objects.items()},
+                             image_size=(1100, 600), meta={"script": script.__dict__})
+    a = f"{script.active_label}_1"
+    truth = [Action("pick", script.hand, a, None, int(bounds[1] + (bounds[2] - bounds[1]) // 2), int(bounds[3]), 1.0, ())]
+    if script.pour:
+        truth.append(Action("pour", script.hand, a, f"{script.target_label}_1", int(bounds[4]), int(after_pour), 1.0, ()))
+    truth.append(Action("place", script.hand, a, None, int(bounds[6]), int(bounds[7] + (bounds[8] - bounds[7]) // 2), 1.0, ()))
+    return demo, truth
+
+
+def long_demo(repeats: int = 50, dim: int = 2) -> Demonstration:
+    """A long stream: the scripted task repeated (for throughput benchmarks)."""
+    demo, _ = make_demo(Script(dim=dim, noise=0.01, seed=1))
+    F = demo.n_frames * repeats
+
+    def tile(a):
+        return None if a is None else np.tile(a, (repeats, 1))
+
+    return Demonstration("synthetic-long", demo.fps, np.arange(F), demo.dim, demo.units, demo.up,
+                         {k: HandTrack(k, tile(h.position), tile(h.box)) for k, h in demo.hands.items()},
+                         {k: ObjectTrack(k, o.label, tile(o.box)) for k, o in demo.objects.items()},
+                         image_size=demo.image_size)
