@@ -22,7 +22,7 @@ available as arrays for reporting. "≈" holds within the σ parameters.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, ClassVar
 
 import numpy as np
@@ -130,9 +130,22 @@ class FrameData:
     lift: float
     sigma_above: float
 
+    _cache: dict = field(default_factory=dict, repr=False)
+
     @property
     def n(self) -> int:
         return self.demo.n_frames
+
+    def eval(self, cid: str, **roles: str) -> np.ndarray:
+        """Evaluate constraint ``cid`` (default parameters) for ``roles``, memoised: the recogniser
+        asks for the same full-length arrays once per episode."""
+        key = (cid, tuple(sorted(roles.items())))
+        out = self._cache.get(key)
+        if out is None:
+            out = CONSTRAINTS[cid]().evaluate(self, **roles)
+            out.setflags(write=False)
+            self._cache[key] = out
+        return out
 
     @classmethod
     def build(cls, demo: Demonstration, scene: SceneAnalysis, params: Params) -> "FrameData":

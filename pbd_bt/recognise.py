@@ -25,8 +25,7 @@ import numpy as np
 
 from .actions import Action, ActionSequence
 from .activities import ActivityRule, load_grammar, match_activities
-from .constraints import (CONSTRAINTS, C5Near, C6Far, C9MovesWithHand, C11OnTable, FrameData,
-                          Moving, close_gaps, min_run, runs)
+from .constraints import CONSTRAINTS, FrameData, close_gaps, min_run, runs
 from .demo import Demonstration
 from .errors import InputError
 from .params import Params
@@ -206,11 +205,11 @@ def find_episodes(fd: FrameData) -> list[Episode]:
         for o, info in fd.scene.objects.items():
             if info.cls is None or not info.active:
                 continue
-            near = close_gaps(C5Near().evaluate(fd, h=h, o=o), fd.gap)
+            near = close_gaps(fd.eval('C5', h=h, o=o), fd.gap)
             near = min_run(near, fd.th_n)  # C7
             if not near.any():
                 continue
-            c9 = C9MovesWithHand().evaluate(fd, h=h, o=o)
+            c9 = fd.eval('C9', h=h, o=o)
             c = fd.centroids[o]
             for s, e in zip(*runs(near)):
                 start_rest = _rest_centroid(c, s - settle, s + settle)
@@ -232,7 +231,7 @@ def find_episodes(fd: FrameData) -> list[Episode]:
                 head = head[np.isfinite(head).all(axis=1)]
                 at_rest = bool(len(head)) and \
                     float(np.max(np.linalg.norm(head - start_rest, axis=1))) < fd.lift and \
-                    bool(C11OnTable().evaluate(fd, o=o)[s:s + fd.th_n + 1].any())
+                    bool(fd.eval('C11', o=o)[s:s + fd.th_n + 1].any())
                 cands.append(Episode(
                     hand=h, obj=o, start=int(s), end=int(e),
                     lifted_at=int(s + away0[0]) if len(away0) else None,
@@ -260,8 +259,8 @@ def _merge_split(fd: FrameData, eps: list[Episode]) -> list[Episode]:
             prev = out[-1]
             a, b = prev.end + 1, ep.start - 1
             if b >= a:
-                on = C11OnTable().evaluate(fd, o=ep.obj)[a:b + 1]
-                still = ~Moving().evaluate(fd, o=ep.obj)[a:b + 1]
+                on = fd.eval('C11', o=ep.obj)[a:b + 1]
+                still = ~fd.eval('moving', o=ep.obj)[a:b + 1]
                 rested = min_run(on & still, fd.th_n).any()
             else:
                 rested = False
@@ -295,7 +294,7 @@ def _hold_start(fd: FrameData, ep: Episode, d: ActionDef) -> Action | None:
     if not ep.starts_at_rest or ep.lifted_at is None:
         return None
     end = max(ep.lifted_at, ep.start + fd.th_n - 1)
-    c9 = C9MovesWithHand().evaluate(fd, h=ep.hand, o=ep.obj)[ep.start:ep.end + 1]
+    c9 = fd.eval('C9', h=ep.hand, o=ep.obj)[ep.start:ep.end + 1]
     conf = float(np.clip(0.5 * ep.near_fraction + 0.5 * min(1.0, ep.max_disp / (2 * fd.lift)), 0, 1))
     conf *= 0.8 + 0.2 * min(1.0, float(c9.sum()) / max(1, 2 * fd.th_n))
     cons = d.object.constraint_ids("object") + ["C5", "C7", "C9"]
@@ -307,7 +306,7 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
     hand leaves it (C6, C8). A hand that lingers beside the object after putting it down is
     common: C6 is then looked for within two seconds and only lowers the confidence if absent."""
     n = fd.n
-    c9 = C9MovesWithHand().evaluate(fd, h=ep.hand, o=ep.obj)
+    c9 = fd.eval('C9', h=ep.hand, o=ep.obj)
     moving = np.nonzero(c9[ep.start:ep.end + 1])[0]
     last_motion = ep.start + int(moving[-1]) if len(moving) else ep.end
     release = min(ep.end, max(last_motion, ep.settled_at) + fd.th_n)
@@ -315,15 +314,15 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
         return None, "demonstration ends while holding"
     cons = d.object.constraint_ids("object")
     after = slice(release + 1, min(n, release + 1 + max(fd.th_n, int(fd.demo.fps))))
-    if C9MovesWithHand().evaluate(fd, h=ep.hand, o=ep.obj)[after].mean() > 0.5 \
-            or Moving().evaluate(fd, o=ep.obj)[after].mean() > 0.5:
+    if fd.eval('C9', h=ep.hand, o=ep.obj)[after].mean() > 0.5 \
+            or fd.eval('moving', o=ep.obj)[after].mean() > 0.5:
         return None, "object keeps moving after release (C9)"
     cons.append("not C9")
-    on = C11OnTable().evaluate(fd, o=ep.obj)[after]
+    on = fd.eval('C11', o=ep.obj)[after]
     if on.mean() < 0.5:
         return None, "object is not on the table after release (C11)"
     look = slice(release + 1, min(n, max(ep.end, release) + 1 + 2 * int(fd.demo.fps)))
-    far = C6Far().evaluate(fd, h=ep.hand, o=ep.obj)[look]
+    far = fd.eval('C6', h=ep.hand, o=ep.obj)[look]
     conf = 0.6 + 0.4 * float(on.mean())
     if far.any():
         cons.append("C6")
@@ -354,9 +353,9 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
         roles = {"h": ep.hand, "o": ep.obj} | ({"p": p} if p else {})
         mask = np.ones(e - s + 1, bool)
         for cid in d.frame_constraints:
-            mask &= CONSTRAINTS[cid]().evaluate(fd, **roles)[s:e + 1]
+            mask &= fd.eval(cid, **roles)[s:e + 1]
         mask = min_run(close_gaps(mask, fd.gap), min_len)
-        cov_arrays = {cid: CONSTRAINTS[cid]().evaluate(fd, **roles)[s:e + 1] for cid, _ in d.coverage}
+        cov_arrays = {cid: fd.eval(cid, **roles)[s:e + 1] for cid, _ in d.coverage}
         acts = []
         for a, b in zip(*runs(mask)):
             ok = True
