@@ -114,9 +114,18 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
         mid = (bounds[3] + bounds[4]) // 2
         box[mid:mid + script.occlusion] = np.nan
 
-    def lift3(b2: np.ndarray, depth: float, thick: float) -> np.ndarray:
-        """2D boxes (x, y) -> 3D camera-like boxes with a constant depth slab."""
-        z0 = np.full(len(b2), depth - thick / 2)
+    # 3D: objects stand at different depths (camera z); the held object travels in depth with
+    # the hand from its own depth to the target's
+    depth_home, depth_tgt, depth_other = 0.95, 1.0, 1.1
+    zc = np.full(n, depth_home)
+    for k in (3, 5):
+        r = ramp(k)
+        zc[seg(k)] = (depth_home + (depth_tgt - depth_home) * (r if k == 3 else 1 - r))[seg(k)]
+    zc[seg(4)] = depth_tgt
+
+    def lift3(b2: np.ndarray, depth, thick: float) -> np.ndarray:
+        """2D boxes (x, y) -> 3D camera-like boxes: a depth slab of ``thick`` centred on ``depth``."""
+        z0 = np.broadcast_to(depth, (len(b2),)) - thick / 2
         return np.stack([b2[:, 0], b2[:, 1], z0, b2[:, 2], b2[:, 3], z0 + thick], 1)
 
     objects = {f"{script.active_label}_1": (script.active_label, box),
@@ -125,8 +134,11 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
         objects[f"{script.distractor_label}_1"] = (script.distractor_label, dbox)
     if script.dim == 3:
         # depth of each object's box = its resting width (round objects)
-        objects = {k: (lab, lift3(b, 1.0, float(np.nanmedian(b[:5, 2] - b[:5, 0])))) for k, (lab, b) in objects.items()}
-        hand3 = np.c_[hand, np.full(n, 1.0)]
+        depths = {f"{script.active_label}_1": zc, f"{script.target_label}_1": depth_tgt,
+                  f"{script.distractor_label}_1": depth_other}
+        objects = {k: (lab, lift3(b, depths[k], float(np.nanmedian(b[:5, 2] - b[:5, 0]))))
+                   for k, (lab, b) in objects.items()}
+        hand3 = np.c_[hand, zc]
         hands = {script.hand: HandTrack(script.hand, hand3)}
         other = "left" if script.hand == "right" else "right"
         hands[other] = HandTrack(other, np.tile([0.9, 0.2, 1.1], (n, 1)))

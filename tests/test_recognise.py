@@ -1,0 +1,194 @@
+"""Recogniser on synthetic streams, user actions, activities, the dev set floor and the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pbd_bt.actions import load_actions
+from pbd_bt.activities import parse_grammar
+from pbd_bt.errors import InputError
+from pbd_bt.evaluate import TruthAction, evaluate, load_kit_truth, match_actions
+from pbd_bt.params import PAPER_BASELINE, Params
+from pbd_bt.recognise import parse_action_defs, recognise
+from pbd_bt.synthetic import Script, make_demo
+
+
+def truth_of(gt):
+    return [TruthAction(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame) for a in gt]
+
+
+def f1s(demo, gt, ontology, params=Params()):
+    rec = recognise(demo, ontology, params)
+    res = evaluate([(rec.sequence, truth_of(gt), "s")], ontology.resolve)
+    return {k: v["f1"] for k, v in res.per_action().items()}, rec
+
+
+@pytest.mark.parametrize("script", [
+    Script(), Script(dim=3), Script(hand="left"), Script(noise=0.03, seed=1), Script(speed=2.0),
+    Script(drop_rate=0.1, seed=2), Script(large=True), Script(pour=False),
+], ids=["2d", "3d", "left", "noise", "fast", "dropped", "large", "no-pour"])
+def test_synthetic_pick_pour_place(script, ontology):
+    demo, gt = make_demo(script)
+    f1, rec = f1s(demo, gt, ontology)
+    assert all(v == 1.0 for v in f1.values()), (f1, rec.sequence.actions)
+    names = [a.action for a in rec.sequence.actions]
+    assert names == (["pick", "pour", "place"] if script.pour else ["pick", "place"])
+    pour = [a for a in rec.sequence.actions if a.action == "pour"]
+    if pour:
+        assert pour[0].target == "bowl_1" and {"C10", "C12", "C2", "C4"} <= set(pour[0].constraints)
+
+
+def test_occlusion_gap_does_not_split_an_action(ontology):
+    demo, gt = make_demo(Script(occlusion=10))
+    rec = recognise(demo, ontology)
+    assert [a.action for a in rec.sequence.actions] == ["pick", "pour", "place"]
+    assert len(rec.episodes) == 1
+
+
+def test_box_distance_fixes_the_large_object_case(ontology):
+    """The paper's watering-can failure: a big object held at its side is far from its centroid."""
+    demo, gt = make_demo(Script(large=True, seed=3))
+    tight = PAPER_BASELINE.replace(th_d_rel=0.35)  # centroid distance with the box threshold
+    f1_c, _ = f1s(demo, gt, ontology, tight)
+    f1_b, _ = f1s(demo, gt, ontology, Params())
+    assert f1_b["pick"] == 1.0 and f1_c.get("pick", 0.0) == 0.0
+
+
+def test_idle_hand_yields_no_actions(ontology):
+    demo, _ = make_demo(Script())
+    still = demo.with_(hands={k: h.__class__(k, np.tile(h.position[:1], (demo.n_frames, 1))) for k, h in demo.hands.items()},
+                       objects={k: o.__class__(k, o.label, np.tile(o.box[:1], (demo.n_frames, 1))) for k, o in demo.objects.items()})
+    assert recognise(still, ontology).sequence.actions == ()
+
+
+def test_unknown_objects_are_ignored_with_a_warning(ontology, capsys):
+    demo, gt = make_demo(Script(active_label="frobnicator"))
+    rec = recognise(demo, ontology)
+    assert rec.sequence.actions == ()
+    assert "frobnicator" in capsys.readouterr().err
+
+
+STIR = """format: pbd_bt.action_defs/1
+actions:
+  stir:
+    phase: during_hold
+    object: {affordances: [stir]}
+    target: {affordances: [accept_stirring]}
+    frame_constraints: [C12]
+    coverage: {moving: 0.5}
+    min_duration_s: 1.0
+"""
+
+
+def test_user_action_definition_file(tmp_path, ontology):
+    p = tmp_path / "stir.yaml"
+    p.write_text(STIR)
+    demo, _ = make_demo(Script(active_label="whisk", pour=False))
+    rec = recognise(demo, ontology, action_files=[p])
+    # the whisk is carried over the bowl but not stirred there: no stir; picks and places work
+    assert [a.action for a in rec.sequence.actions] == ["pick", "place"]
+
+
+@pytest.mark.parametrize("text, line, needle", [
+    ("format: pbd_bt.action_defs/1\nactions:\n  x:\n    phase: sometimes\n", 4, "phase"),
+    ("format: pbd_bt.action_defs/1\nactions:\n  x:\n    phase: during_hold\n    frame_constraints: [C99]\n", 3, "C99"),
+    ("format: pbd_bt.action_defs/1\nactions:\n  x:\n    phase: hold_start\n    colour: red\n", 5, "colour"),
+    ("format: pbd_bt.action_defs/1\nactions:\n  x: !!python/object/apply:os.system [echo]\n", 3, "not allowed"),
+    ("format: other\nactions: {}\n", 1, "format"),
+])
+def test_bad_action_definitions(text, line, needle):
+    with pytest.raises(InputError) as e:
+        parse_action_defs(text, "defs.yaml")
+    assert needle in str(e.value) and e.value.line == line
+
+
+def test_activity_grammar(ontology):
+    rules = parse_grammar("watering_plant = pour, place where target is Plant\n")
+    demo, gt = make_demo(Script(active_label="watering can", target_label="plant"))
+    rec = recognise(demo, ontology, rules=rules)
+    acts = rec.sequence.actions
+    assert [a.action for a in acts] == ["pick", "pour", "place"], acts
+    assert [(x.name, x.actions) for x in rec.sequence.activities] == [("watering_plant", (1, 2))]
+    # into a bowl it is not watering a plant
+    demo2, _ = make_demo(Script(active_label="watering can"))
+    assert recognise(demo2, ontology, rules=rules).sequence.activities == ()
+    with pytest.raises(InputError) as e:
+        parse_grammar("ok = pick\nbroken = = place\n", "g.txt")
+    assert e.value.line == 2
+
+
+def test_kit_truth_parsing(tmp_path):
+    p = tmp_path / "take_0.json"
+    p.write_text(json.dumps({"right_hand": [0, [0, None, None], 10, [3, 6, "bottle_1"], 20, [6, 0, "bowl_1"], 40,
+                                            [4, 6, "bottle_1"], 50, [0, None, None], 60]}))
+    acts, raw = load_kit_truth(p)
+    assert [(a.action, a.object, a.target, a.start_frame, a.end_frame) for a in acts] == [
+        ("pick", "bottle_1", None, 10, 19), ("pour", "bottle_1", "bowl_1", 20, 39), ("place", "bottle_1", None, 40, 49)]
+    assert len(raw) == 5
+
+
+def test_matching_is_one_to_one_and_needs_overlap(ontology):
+    from pbd_bt.actions import Action
+    t = [TruthAction("pick", "left", "bottle_1", None, 10, 20)]
+    p = [Action("pick", "left", "bottel_1", None, 15, 25, 1.0, ()), Action("pick", "left", "bottel_1", None, 18, 22, 1.0, ()),
+         Action("pick", "left", "bottel_1", None, 30, 40, 1.0, ())]
+    m = match_actions(p, t, ontology.resolve)
+    assert sum(1 for x in m if x.pred and x.truth) == 1 and sum(1 for x in m if x.pred and not x.truth) == 2
+    assert match_actions([Action("pick", "right", "bottel_1", None, 10, 20, 1.0, ())], t, ontology.resolve)[0].truth is None
+
+
+def test_dev_set_f1_floor(kit_takes, kit_truth, ontology):
+    """All ten dev takes, one parameter set: pick, place and pour each reach F1 >= 0.8."""
+    from pbd_bt.evaluate import load_truth
+    from pbd_bt.observe.kit import load_kit
+    pairs = []
+    for t in range(10):
+        rec = recognise(load_kit(kit_takes / f"take_{t}"), ontology)
+        pairs.append((rec.sequence, load_truth(kit_truth / f"take_{t}.json"), f"take_{t}"))
+    res = evaluate(pairs, ontology.resolve, ["pick", "place", "pour"]).per_action()
+    for a in ("pick", "place", "pour"):
+        assert res[a]["f1"] >= 0.8, (a, res[a])
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "pbd_bt.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_recognise_and_evaluate(tmp_path):
+    demo, gt = make_demo(Script())
+    demo.save(tmp_path / "s.demo.json")
+    out = tmp_path / "s.actions.json"
+    r = run_cli("recognise", tmp_path / "s.demo.json", "-o", out)
+    assert r.returncode == 0, r.stderr
+    seq = load_actions(out)
+    assert [a.action for a in seq.actions] == ["pick", "pour", "place"]
+    data = json.loads(out.read_text())
+    assert data["format"] == "pbd_bt.actions/1" and set(data["actions"][0]) == {
+        "action", "hand", "object", "target", "start_frame", "end_frame", "confidence", "constraints"}
+    truth = tmp_path / "truth.json"
+    truth.write_text(json.dumps({"format": "pbd_bt.actions/1", "fps": 30, "actions": [a.to_json() for a in gt]}))
+    r = run_cli("evaluate", out, "--truth", truth, "--json", "-")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["per_action"]["pour"]["f1"] == 1.0
+
+
+def test_cli_bad_input_exit_code_and_no_output(tmp_path):
+    bad = tmp_path / "bad.demo.json"
+    bad.write_text('{"format": "pbd_bt.demo/1", "fps": 30, "dim": 2, "frames": [0, 1], "hands": {"right": {"position": [[1, 2], [1, null, 3]]}}}')
+    out = tmp_path / "bad.actions.json"
+    r = run_cli("recognise", bad, "-o", out)
+    assert r.returncode == 2 and "frame 1" in r.stderr and "bad.demo.json" in r.stderr
+    assert not out.exists() and not list(tmp_path.glob(".bad.actions*"))
+    r = run_cli("recognise", tmp_path / "missing_dir")
+    assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_import_does_not_pull_heavy_modules():
+    code = "import sys, pbd_bt, pbd_bt.recognise, pbd_bt.cli; print(sorted(m for m in ('sapien', 'mani_skill', 'owlready2', 'torch', 'cv2', 'mediapipe') if m in sys.modules))"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.stdout.strip() == "[]", r.stdout + r.stderr
