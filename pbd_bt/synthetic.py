@@ -128,14 +128,17 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
         z0 = np.broadcast_to(depth, (len(b2),)) - thick / 2
         return np.stack([b2[:, 0], b2[:, 1], z0, b2[:, 2], b2[:, 3], z0 + thick], 1)
 
-    objects = {f"{script.active_label}_1": (script.active_label, box),
-               f"{script.target_label}_1": (script.target_label, tbox)}
+    def iid(label: str) -> str:
+        return label.replace(" ", "_") + "_1"
+
+    objects = {iid(script.active_label): (script.active_label, box),
+               iid(script.target_label): (script.target_label, tbox)}
     if dbox is not None:
-        objects[f"{script.distractor_label}_1"] = (script.distractor_label, dbox)
+        objects[iid(script.distractor_label)] = (script.distractor_label, dbox)
     if script.dim == 3:
         # depth of each object's box = its resting width (round objects)
-        depths = {f"{script.active_label}_1": zc, f"{script.target_label}_1": depth_tgt,
-                  f"{script.distractor_label}_1": depth_other}
+        depths = {iid(script.active_label): zc, iid(script.target_label): depth_tgt,
+                  iid(script.distractor_label or "none"): depth_other}
         objects = {k: (lab, lift3(b, depths[k], float(np.nanmedian(b[:5, 2] - b[:5, 0]))))
                    for k, (lab, b) in objects.items()}
         hand3 = np.c_[hand, zc]
@@ -152,10 +155,10 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
         demo = Demonstration("synthetic", fps, np.arange(n), 2, "px", (0.0, -1.0), hands,
                              {k: ObjectTrack(k, lab, b) for k, (lab, b) in objects.items()},
                              image_size=(1100, 600), meta={"script": script.__dict__})
-    a = f"{script.active_label}_1"
+    a = iid(script.active_label)
     truth = [Action("pick", script.hand, a, None, int(bounds[1] + (bounds[2] - bounds[1]) // 2), int(bounds[3]), 1.0, ())]
     if script.pour:
-        truth.append(Action("pour", script.hand, a, f"{script.target_label}_1", int(bounds[4]), int(after_pour), 1.0, ()))
+        truth.append(Action("pour", script.hand, a, iid(script.target_label), int(bounds[4]), int(after_pour), 1.0, ()))
     truth.append(Action("place", script.hand, a, None, int(bounds[6]), int(bounds[7] + (bounds[8] - bounds[7]) // 2), 1.0, ()))
     return demo, truth
 
