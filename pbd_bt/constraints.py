@@ -197,6 +197,13 @@ class FrameData:
             return self.centroid_distance(hand, obj)
         return self.box_distance(hand, obj)
 
+    def th_d_for(self, hand: str) -> float:
+        """th_d for this hand: a point hand (wrist) gets the wrist-to-grip allowance (box mode)."""
+        if self.params.distance == "box" and hand not in self.hand_boxes:
+            p = self.params
+            return self.th_d + (p.hand_point_extra_m if self.demo.dim == 3 else p.hand_point_extra_rel * self.scene.scale)
+        return self.th_d
+
     def diagonal_angle(self, obj: str) -> np.ndarray:
         """(F,) elevation angle (deg) of the box diagonal v: atan2(vertical, horizontal extent).
 
@@ -277,7 +284,7 @@ class C5Near(Constraint):
     def evaluate(self, fd, *, h, o, **_):
         d = fd.distance(h, o)
         with np.errstate(invalid="ignore"):
-            return d < fd.th_d
+            return d < fd.th_d_for(h)
 
 
 @dataclass(frozen=True)
@@ -289,7 +296,7 @@ class C6Far(Constraint):
     def evaluate(self, fd, *, h, o, **_):
         d = fd.distance(h, o)
         with np.errstate(invalid="ignore"):
-            return d > fd.th_d
+            return d > fd.th_d_for(h)
 
 
 @dataclass(frozen=True)

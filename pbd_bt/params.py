@@ -26,6 +26,10 @@ class Params:
     th_d_m: float = 0.05
     #: th_d for C5/C6 in 2D, as a multiple of the object scale s.
     th_d_rel: float = 0.35
+    #: Added to th_d when a hand is a point (a wrist keypoint, a hand-box centre) rather than a
+    #: box: the wrist sits about half a hand away from the surface it grasps.
+    hand_point_extra_m: float = 0.05
+    hand_point_extra_rel: float = 0.2
     #: th_n for C7/C8, in seconds (th_n frames = round(th_n_s * fps), at least 1).
     th_n_s: float = 0.2
     #: Gaps (missing data or a flickering constraint) up to this long are bridged, in seconds.
@@ -48,11 +52,12 @@ class Params:
     #: centroids (centroid mode) within sigma_above; 3D metres / 2D relative to s.
     sigma_above_m: float = 0.10
     sigma_above_rel: float = 0.35
-    #: C11 on-table: the table region T grows by this margin around the objects' resting boxes.
-    table_margin_m: float = 0.10
+    #: C11 on-table: without a detected table, T is the objects' resting boxes grown by this margin
+    #: (a table reaches well beyond the objects on it; 3D also checks the height above its plane).
+    table_margin_m: float = 0.25
     table_margin_rel: float = 1.0
     #: C11 in 3D: the object's underside within this of the table height (metres).
-    table_height_tol_m: float = 0.04
+    table_height_tol_m: float = 0.05
     #: Minimum length of a during-hold action (pour, stir) in seconds.
     min_during_s: float = 0.5
 

@@ -39,7 +39,7 @@ def distance_loop(fd: FrameData, h: str, o: str) -> list[float]:
 
 
 def c5_loop(fd: FrameData, h: str, o: str) -> np.ndarray:
-    return np.array([x < fd.th_d for x in distance_loop(fd, h, o)])
+    return np.array([x < fd.th_d_for(h) for x in distance_loop(fd, h, o)])
 
 
 def c9_loop(fd: FrameData, h: str, o: str) -> np.ndarray:

@@ -71,6 +71,7 @@ def test_c5_c6_box_and_centroid_distance():
     demo, infos = tiny(hand, box)
     fd = fd_of(demo, infos, scale=100.0)          # th_d = 0.35 * 100 = 35 px
     assert fd.th_d == pytest.approx(35.0)
+    assert fd.th_d_for("right") == pytest.approx(55.0)   # + 0.2 s wrist allowance: the hand is a point
     # box distances: 5, 60, 0 (inside), unknown
     np.testing.assert_allclose(fd.box_distance("right", "cup_1")[:3], [5, 60, 0])
     np.testing.assert_allclose(fd.centroid_distance("right", "cup_1")[:3], [25, 80, 0])
