@@ -623,7 +623,10 @@ class Ontology:
                 cmap_key = (str(cmap.resolve()), cmap.stat().st_mtime_ns, strict)
             except OSError:
                 raise OntologyError("class map not found", path=str(cmap)) from None
-        key = (str(owl.resolve()), owl_stat.st_mtime_ns, owl_stat.st_size, reason, cmap_key)
+        # cache=False means "really run the reasoner now": it must not be answered by an object that
+        # an earlier cached load put in the process cache
+        key = (str(owl.resolve()), owl_stat.st_mtime_ns, owl_stat.st_size, reason, cmap_key,
+               bool(cache and _disk_cache_enabled()))
         with _LOCK:  # one build per key even if threads race; a build takes ~1 s
             hit = _PROCESS_CACHE.get(key)
             if hit is not None:

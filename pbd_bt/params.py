@@ -58,6 +58,11 @@ class Params:
     table_margin_rel: float = 1.0
     #: C11 in 3D: the object's underside within this of the table height (metres).
     table_height_tol_m: float = 0.05
+    #: Repair identity switches: a track of one class that ends where another of the same class
+    #: starts (within max_gap_s and stitch_dist) continues it under the first one's id.
+    stitch_ids: bool = True
+    stitch_dist_m: float = 0.10
+    stitch_dist_rel: float = 0.5
     #: Minimum length of a during-hold action (pour, stir) in seconds.
     min_during_s: float = 0.5
 
@@ -90,9 +95,16 @@ class Params:
                 raise InputError(f"parameter {k.value!r} must be a plain value", path=str(p), line=line)
             ftype = known[k.value].type
             try:
-                values[k.value] = str(v.value) if ftype in ("str", str) else float(v.value)
+                if ftype in ("str", str):
+                    values[k.value] = str(v.value)
+                elif ftype in ("bool", bool):
+                    if v.value.lower() not in ("true", "false"):
+                        raise ValueError
+                    values[k.value] = v.value.lower() == "true"
+                else:
+                    values[k.value] = float(v.value)
             except ValueError:
-                raise InputError(f"parameter {k.value!r}: {v.value!r} is not a number", path=str(p),
+                raise InputError(f"parameter {k.value!r}: {v.value!r} is not a {ftype}", path=str(p),
                                  line=line) from None
         params = cls(**values)
         if params.distance not in ("box", "centroid"):
@@ -109,4 +121,4 @@ class Params:
 #: The paper's rules as published: hand-to-centroid distance, fixed thresholds.
 #: th_d is larger than the improved recogniser's because it is measured to the centroid: a hand
 #: grasping a cup is about half the cup's width plus the wrist's offset from the centroid.
-PAPER_BASELINE = Params(distance="centroid", th_d_m=0.12, th_d_rel=0.8)
+PAPER_BASELINE = Params(distance="centroid", th_d_m=0.12, th_d_rel=0.6, stitch_ids=False)

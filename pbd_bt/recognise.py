@@ -378,6 +378,54 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
     return best
 
 
+def stitch_identity_switches(demo: Demonstration, max_gap: int, max_dist: float) -> tuple[Demonstration, dict[str, str]]:
+    """Merge object tracks that are one object under two ids (a tracker's identity switch).
+
+    Track B continues track A when both have the same label, B is first seen at most ``max_gap``
+    frames after A was last seen, and B's first centroid lies within ``max_dist`` of A's last.
+    Returns the new demonstration and ``{merged id: kept id}``.
+    """
+    from .demo import ObjectTrack
+    info = {}
+    for k, o in demo.objects.items():
+        ok = np.nonzero(o.present())[0]
+        if len(ok):
+            info[k] = (int(ok[0]), int(ok[-1]))
+    tracks = dict(demo.objects)
+    merged: dict[str, str] = {}
+    changed = True
+    while changed:
+        changed = False
+        for a in sorted(tracks, key=lambda k: info.get(k, (1 << 30,))[0]):
+            if a not in info:
+                continue
+            for b in sorted(tracks, key=lambda k: info.get(k, (1 << 30,))[0]):
+                if a == b or b not in info or tracks[a].label != tracks[b].label:
+                    continue
+                a_end, b_start = info[a][1], info[b][0]
+                if not (0 < b_start - a_end <= max_gap + 1):
+                    continue
+                ca, cb = tracks[a].centroid()[a_end], tracks[b].centroid()[b_start]
+                if np.linalg.norm(ca - cb) > max_dist:
+                    continue
+                box = tracks[a].box.copy()
+                box[b_start:] = np.where(np.isnan(box[b_start:]), tracks[b].box[b_start:], box[b_start:])
+                tracks[a] = ObjectTrack(a, tracks[a].label, box, tracks[a].score)
+                info[a] = (info[a][0], info[b][1])
+                del tracks[b]
+                del info[b]
+                merged[b] = a
+                changed = True
+                break
+            if changed:
+                break
+    if not merged:
+        return demo, {}
+    meta = dict(demo.meta)
+    meta["stitched_ids"] = merged
+    return demo.with_(objects=tracks, meta=meta), merged
+
+
 def recognise(demo: Demonstration, ontology=None, params: Params | None = None, *,
               action_files: Sequence[str | Path] = (), grammar: str | Path | None = None,
               defs: Sequence[ActionDef] | None = None,
@@ -389,6 +437,13 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
         ontology = Ontology.load()
     defs = list(defs) if defs is not None else load_action_defs(action_files)
     rules = list(rules) if rules is not None else load_grammar(grammar)
+    if params.stitch_ids:
+        metric = demo.dim == 3
+        scale_guess = np.nanmedian([np.linalg.norm(o.size()[o.present()][:10], axis=1).mean()
+                                    for o in demo.objects.values() if o.present().any()] or [1.0])
+        demo, _ = stitch_identity_switches(
+            demo, int(round(params.max_gap_s * demo.fps)),
+            params.stitch_dist_m if metric else params.stitch_dist_rel * float(scale_guess))
     scene = analyse_scene(demo, ontology, params)
     fd = FrameData.build(demo, scene, params)
     episodes = find_episodes(fd)

@@ -26,6 +26,7 @@ class Script:
     drop_rate: float = 0.0        # probability a frame's object box is missing
     occlusion: int = 0            # frames of a gap in the held object's track mid-carry
     large: bool = False           # a tall object held at its side (centroid far from the hand)
+    id_switch: bool = False       # the tracker gives the held object a new id mid-carry
     pour: bool = True
     active_label: str = "cup"
     target_label: str = "bowl"
@@ -43,7 +44,8 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
     bounds = np.concatenate([[0], np.cumsum(np.round(dur * fps).astype(int))])
     n = int(bounds[-1]) + int(fps)
     unit = 100.0 if script.dim == 2 else 0.1  # 1 "unit" = 100 px or 10 cm
-    size = np.array([0.6, 1.0]) * unit if not script.large else np.array([1.2, 2.4]) * unit
+    # a large object (watering can) is tall and held at its handle, far from the box centroid
+    size = np.array([0.6, 1.0]) * unit if not script.large else np.array([1.2, 3.0]) * unit
     tsize = np.array([1.6, 0.8]) * unit
     table_y = 5.0 * unit  # y down: larger = lower
     obj_home = np.array([2.0 * unit, table_y - size[1] / 2])
@@ -56,7 +58,7 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
     hand = np.tile(hand_home, (n, 1)).astype(float)
     tilt = np.zeros(n)  # radians
     grip_off = np.array([size[0] / 2 + 0.15 * unit, 0.0]) if not script.large else \
-        np.array([size[0] / 2 + 0.1 * unit, -0.2 * size[1]])
+        np.array([size[0] / 2 + 0.1 * unit, -0.4 * size[1]])
     grip_off = -grip_off if script.hand == "left" else grip_off
     lift_pos = obj_home - np.array([0, 1.0 * unit])
 
@@ -135,12 +137,23 @@ def make_demo(script: Script = Script()) -> tuple[Demonstration, list[Action]]:
                iid(script.target_label): (script.target_label, tbox)}
     if dbox is not None:
         objects[iid(script.distractor_label)] = (script.distractor_label, dbox)
+    if script.id_switch:
+        mid = (bounds[3] + bounds[4]) // 2
+        first, second = box.copy(), box.copy()
+        first[mid:] = np.nan
+        second[:mid] = np.nan
+        objects[iid(script.active_label)] = (script.active_label, first)
+        objects[script.active_label.replace(" ", "_") + "_2"] = (script.active_label, second)
     if script.dim == 3:
         # depth of each object's box = its resting width (round objects)
         depths = {iid(script.active_label): zc, iid(script.target_label): depth_tgt,
-                  iid(script.distractor_label or "none"): depth_other}
-        objects = {k: (lab, lift3(b, depths[k], float(np.nanmedian(b[:5, 2] - b[:5, 0]))))
-                   for k, (lab, b) in objects.items()}
+                  iid(script.distractor_label or "none"): depth_other,
+                  script.active_label.replace(" ", "_") + "_2": zc}
+        def width(b: np.ndarray) -> float:
+            ok = np.isfinite(b).all(axis=1)
+            return float(np.median(b[ok][:5, 2] - b[ok][:5, 0]))
+
+        objects = {k: (lab, lift3(b, depths[k], width(b))) for k, (lab, b) in objects.items()}
         hand3 = np.c_[hand, zc]
         hands = {script.hand: HandTrack(script.hand, hand3)}
         other = "left" if script.hand == "right" else "right"
