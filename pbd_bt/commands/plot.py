@@ -1,0 +1,55 @@
+"""``pbd-bt plot DEMO|ACTIONS -o timeline.png [--truth GT] [--overlay VIDEO --overlay-out out.mp4]``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def cmd_plot(args) -> int:
+    from ..errors import InputError
+    from ..observe.load import load_input
+    from ..ontology import Ontology
+    from ..plot import overlay, timeline
+    from ..recognise import recognise
+    src = Path(args.input)
+    seq_given = None
+    demo_path = src
+    if src.is_file() and src.suffix == ".json":
+        try:
+            data = json.loads(src.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"invalid JSON: {exc.msg}", path=str(src), line=exc.lineno) from None
+        if isinstance(data, dict) and data.get("format") == "pbd_bt.actions/1":
+            from ..actions import actions_from_json
+            seq_given = actions_from_json(data, str(src))
+            demo_path = Path(args.demo or seq_given.source)
+            if not demo_path.exists():
+                raise InputError(f"the demonstration {demo_path} this file was recognised from is not found",
+                                 path=str(src), expected="--demo DEMO")
+    demo = load_input(demo_path, args.format)
+    rec = recognise(demo, Ontology.load(), action_files=args.actions or ())
+    truth = None
+    if args.truth:
+        from ..evaluate import load_truth
+        truth = load_truth(args.truth, demo.fps)
+    timeline(rec, args.output, truth)
+    print(f"wrote {args.output}")
+    if args.overlay:
+        out = args.overlay_out or str(Path(args.output).with_suffix(".overlay.mp4"))
+        n = overlay(demo, args.overlay, out, (seq_given or rec.sequence).actions)
+        print(f"wrote {out} ({n} frames)")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("plot", help="timeline of distances, constraints and recognised actions")
+    p.add_argument("input", help="*.demo.json, a track folder, or an *.actions.json (its source is re-read)")
+    p.add_argument("-o", "--output", required=True, help="output image (.png or .svg)")
+    p.add_argument("--demo", help="the demonstration an *.actions.json came from (default: its source)")
+    p.add_argument("--format", help="input format (autodetected)")
+    p.add_argument("--truth", help="ground truth to draw under the recognised segments")
+    p.add_argument("--actions", action="append", help="extra action definition file")
+    p.add_argument("--overlay", metavar="VIDEO", help="also draw hands, boxes and actions onto this video")
+    p.add_argument("--overlay-out", help="output video for --overlay")
+    p.set_defaults(func=cmd_plot)
