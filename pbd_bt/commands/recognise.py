@@ -42,7 +42,9 @@ def cmd_recognise(args) -> int:
     params = PAPER_BASELINE if args.paper else Params.load(args.params)
     onto = Ontology.load(args.ontology) if args.ontology else Ontology.load()
     rec = recognise(demo, onto, params, action_files=args.actions or (), grammar=args.grammar)
-    seq = rec.sequence
+    # DESIGN: "source" is the input path, so tools can find the demonstration again
+    import dataclasses
+    seq = dataclasses.replace(rec.sequence, source=str(args.path))
     out = args.output or (Path(args.path).name.replace(".demo.json", "") + ".actions.json")
     seq.save(out)
     print(f"{demo.summary()}")
