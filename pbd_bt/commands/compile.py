@@ -1,0 +1,78 @@
+"""``pbd-bt compile DEMO|ACTIONS [--scene SCENE.yaml] [-o tree.yaml] [--xml tree.xml]``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def cmd_compile(args) -> int:
+    from ..actions import actions_from_json
+    from ..compile import compile_actions
+    from ..errors import InputError
+    src = Path(args.input)
+    seq = None
+    if src.is_file() and src.suffix == ".json":
+        try:
+            data = json.loads(src.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise InputError(f"invalid JSON: {exc.msg}", path=str(src), line=exc.lineno) from None
+        if isinstance(data, dict) and data.get("format") == "pbd_bt.actions/1":
+            seq = actions_from_json(data, str(src))
+    from ..ontology import Ontology
+    onto = Ontology.load()
+    if seq is None:  # a demonstration: recognise it first
+        import dataclasses
+
+        from ..observe.load import load_input
+        from ..params import Params
+        from ..recognise import recognise
+        demo = load_input(src, args.format)
+        seq = dataclasses.replace(recognise(demo, onto, Params.load(args.params),
+                                            action_files=args.actions or ()).sequence, source=str(src))
+    scene_objects = None
+    scene_name = None
+    if args.scene:
+        from ..grounding import load_scene_objects
+        scene_objects = load_scene_objects(args.scene)
+        scene_name = Path(args.scene).stem
+    overrides = {}
+    if args.substitute:
+        from ..grounding import parse_overrides
+        overrides = parse_overrides(args.substitute)
+    name = args.name or Path(src).name.split(".")[0]
+    res = compile_actions(seq, scene_objects=scene_objects, ontology=onto, overrides=overrides, name=name,
+                          retries=args.retries, scene=scene_name)
+    from ..trees import count_nodes, dumps_tree
+    text = dumps_tree(res.spec)
+    out = args.output or f"{res.spec.name}.tree.yaml"
+    xml_text = None
+    if args.xml:
+        from ..btxml import to_xml
+        xml_text = to_xml(res.spec)
+    from ..fileio import write_text_atomic
+    write_text_atomic(out, text)
+    if xml_text is not None:
+        write_text_atomic(args.xml, xml_text)
+    for b in res.bindings.values():
+        if b.substituted:
+            print(f"substituted: {b.symbol} -> {b.instance}: {b.reason}")
+    for note in res.inserted:
+        print(note)
+    print(f"wrote {out} ({count_nodes(res.spec)} nodes)" + (f" and {args.xml}" if args.xml else ""))
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser("compile", help="compile a demonstration or *.actions.json into a behaviour tree")
+    p.add_argument("input", help="*.actions.json, or a demonstration (recognised first)")
+    p.add_argument("--scene", help="target scene (sim_scenes/*.yaml or an object list): ground objects in it")
+    p.add_argument("--substitute", action="append", metavar="A=B", help="bind object A to scene object B")
+    p.add_argument("-o", "--output", help="tree YAML (default <name>.tree.yaml)")
+    p.add_argument("--xml", help="also write BT.CPP v4 XML (opens in Groot2)")
+    p.add_argument("--name", help="tree name (default: the input's name)")
+    p.add_argument("--retries", type=int, default=3, help="attempts per skill (retry decorator)")
+    p.add_argument("--format", help="demonstration input format (autodetected)")
+    p.add_argument("--params", help="recogniser parameters when compiling a demonstration")
+    p.add_argument("--actions", action="append", help="extra action definitions when compiling a demonstration")
+    p.set_defaults(func=cmd_compile)
