@@ -1,0 +1,145 @@
+"""``pbd-bt observe INPUT [-o demo.json]`` and ``pbd-bt models fetch|list``.
+
+INPUT is one of:
+
+* a video file (mp4, avi, ...) or a folder of images -> perception (hands + objects);
+* a folder of OpenPose ``*_keypoints.json`` (``--detections`` adds objects from COCO results JSON);
+* a KIT Bimanual Actions take folder (``3d_objects/frame_K.json``).
+
+The demonstration is written atomically (``pbd_bt.demo/1``); on an error nothing is written.
+Heavy imports (OpenCV, mediapipe, onnxruntime) happen inside the handlers.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def _default_output(inp: Path) -> Path:
+    stem = inp.name if inp.is_dir() else inp.stem
+    return Path.cwd() / f"{stem or 'demo'}.demo.json"
+
+
+def cmd_observe(args) -> int:
+    from ..errors import InputError
+    inp = Path(args.input)
+    if not inp.exists():
+        raise InputError("input not found", path=str(inp),
+                         expected="a video, an image folder, an OpenPose JSON folder or a KIT take folder")
+    out = Path(args.output) if args.output else _default_output(inp)
+    from ..observe.openpose import is_openpose_dir
+    if inp.is_dir() and is_openpose_dir(inp):
+        from ..observe.openpose import load_openpose
+        from ..observe.tracker import TrackerConfig
+        demo = load_openpose(inp, detections=args.detections, classes=args.classes, fps=args.fps,
+                             tracker=TrackerConfig(score_threshold=args.conf if args.conf is not None else 0.3),
+                             image_size=tuple(args.image_size) if args.image_size else None)
+    elif inp.is_dir() and _is_kit(inp):
+        from ..observe.kit import load_kit
+        demo = load_kit(inp, fps=args.fps, project=args.project)
+    else:
+        if args.detections:
+            raise InputError("--detections goes with an OpenPose JSON folder", path=str(inp),
+                             expected="a folder of *_keypoints.json with --detections")
+        demo = _observe_video(inp, args)
+    demo.save(out)
+    print(f"wrote {out}: {demo.summary()}")
+    m = demo.meta
+    if "processing_fps" in m:
+        print(f"  processing {m['processing_fps']} fps; a hand in {100 * m['hand_fraction']:.0f} % of frames; "
+              f"backends {m['backends']}")
+    return 0
+
+
+def _is_kit(p: Path) -> bool:
+    from ..observe.kit import is_kit_dir
+    return is_kit_dir(p)
+
+
+def _observe_video(inp: Path, args):
+    from ..observe.backends import require
+    for mod in ("cv2", "numpy"):
+        require(mod)
+    from ..observe.perception_config import PerceptionConfig
+    from ..observe.video import observe_video
+    cfg = PerceptionConfig().with_(
+        hands=args.hands, pose=args.pose, detector=args.detector, classes=args.classes, layout=args.detector_layout,
+        conf=args.conf, detect_every=args.detect_every, hand_every=args.hand_every,
+        hand_input_width=args.hand_width, threads=args.threads)
+    if args.mirrored:
+        cfg = cfg.with_(mirrored=True)
+    if args.all_classes:
+        cfg = cfg.with_(class_filter="all")
+    if args.allow_no_hands:
+        cfg = cfg.with_(require_hands=False)
+    view = args.view or ("mirrored" if args.mirrored else None)
+    if view:
+        from dataclasses import replace
+        cfg = cfg.with_(hand_sides=replace(cfg.hand_sides, view=view))
+    return observe_video(inp, cfg, fps=args.fps, max_frames=args.max_frames, progress=not args.no_progress)
+
+
+def cmd_models(args) -> int:
+    from ..observe.backends import models
+    if args.action == "list":
+        for name, a in models.MODELS.items():
+            p = models.cached_path(name)
+            state = f"cached at {p}" if p.is_file() else "not downloaded"
+            print(f"{name}: {a.description}; {a.size} bytes; {state}")
+        return 0
+    p = models.fetch(args.name, dest_dir=args.dir, url=args.url, force=args.force)
+    print(f"{args.name}: {p}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "observe", help="video / OpenPose JSON / KIT take -> demonstration (*.demo.json)",
+        description="Turn a recording into a Demonstration: hands and object boxes per frame (pbd_bt.demo/1).")
+    p.add_argument("input", help="video file, image folder, OpenPose *_keypoints.json folder, or KIT take folder")
+    p.add_argument("-o", "--output", help="output file (default: ./<input name>.demo.json)")
+    p.add_argument("--fps", type=float, help="frame rate (OpenPose JSON and image folders carry none: default 30)")
+    g = p.add_argument_group("video")
+    g.add_argument("--detector", help="MODEL.onnx (YOLOX / YOLOv5 / YOLOv8 layouts), colour:CONFIG.yaml, or none "
+                                      "(default: YOLOX-Nano from the model cache, see `pbd-bt models fetch`)")
+    g.add_argument("--detector-layout", choices=["auto", "yolox", "yolov5", "yolov8", "end2end"],
+                   help="ONNX output layout (default auto: from the output shape)")
+    g.add_argument("--classes", help="class-name file (JSON list / {id: name} / one name per line); "
+                                     "default COCO 80 names")
+    g.add_argument("--conf", type=float, help="detection score threshold (default 0.3)")
+    g.add_argument("--hands", help="mediapipe (default), mediapipe-full, colour:CONFIG.yaml (gloves), none")
+    g.add_argument("--pose", choices=["fallback", "on", "off"],
+                   help="mediapipe Pose wrists: only where the hand model found none (default), always, never")
+    g.add_argument("--max-frames", type=int, help="stop after N frames")
+    g.add_argument("--detect-every", type=int, help="run the object detector on every N-th frame (default 2; the tracker interpolates between)")
+    g.add_argument("--hand-every", type=int, help="run the hand model on every N-th frame (default 1)")
+    g.add_argument("--hand-width", type=int, help="downscale frames to this width for the hand model")
+    g.add_argument("--threads", type=int, help="onnxruntime threads (default min(2, cores))")
+    g.add_argument("--view", choices=["frontal", "egocentric", "mirrored"],
+                   help="camera view, for hands without a side label (default frontal)")
+    g.add_argument("--mirrored", action="store_true", help="the video is mirrored (selfie camera)")
+    g.add_argument("--all-classes", action="store_true",
+                   help="keep every detector class except person (default: classes the ontology knows)")
+    g.add_argument("--allow-no-hands", action="store_true", help="accept a video where no hand is found")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g = p.add_argument_group("OpenPose JSON")
+    g.add_argument("--detections", help="COCO results JSON with the objects (image_id = frame index)")
+    g.add_argument("--image-size", type=int, nargs=2, metavar=("W", "H"), help="image size in px (for the demo file)")
+    g = p.add_argument_group("KIT Bimanual Actions")
+    g.add_argument("--project", action="store_true", help="project 3D boxes to 2D image boxes")
+    p.set_defaults(func=cmd_observe)
+
+    m = sub.add_parser("models", help="download / list perception models (YOLOX-Nano)",
+                       description="Models are never downloaded while observing; fetch them once here.")
+    m.add_argument("action", choices=["fetch", "list"])
+    m.add_argument("name", nargs="?", default="yolox_nano", help="model name (default yolox_nano)")
+    m.add_argument("--dir", help="download into this folder instead of ~/.cache/pbd-bt/models")
+    m.add_argument("--url", help="download from this address (a mirror) instead of the release URL")
+    m.add_argument("--force", action="store_true", help="download again even if cached")
+    m.set_defaults(func=cmd_models)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from ..cli import main
+    sys.exit(main(["observe", *sys.argv[1:]]))

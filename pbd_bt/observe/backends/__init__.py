@@ -1,0 +1,118 @@
+"""Perception backends: hands/body (mediapipe, colour blobs) and objects (ONNX YOLO-family, colour).
+
+All heavy packages are optional (``pip install "pbd-bt[perception]"``) and imported only when a
+backend is built, through :func:`require`, which turns a missing package into a message saying
+exactly what to install.
+
+Interfaces (duck-typed):
+
+* a hand backend has ``name`` and ``process(frame_bgr) -> list[HandCandidate]`` (wrists in px,
+  ``right`` = belief that it is the person's own right hand), and ``close()``;
+* an object detector has ``name`` and ``detect(frame_bgr) -> Detections`` (boxes px
+  ``[x0, y0, x1, y1]``, scores, class names), and ``close()``.
+
+Specs (the CLI's ``--hands`` / ``--detector`` values) are parsed by :func:`make_hands` and
+:func:`make_detector`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Any, Mapping, Protocol
+
+import numpy as np
+
+from ...errors import InputError, PbdBtError
+
+PERCEPTION_EXTRA = 'pip install "pbd-bt[perception]"'
+#: import name -> (pip package, what it is for)
+PACKAGES = {
+    "mediapipe": ("mediapipe==0.10.21", "the hand and body models"),
+    "onnxruntime": ("onnxruntime", "ONNX object detectors (YOLOX, YOLOv5/v8)"),
+    "cv2": ("opencv-contrib-python==4.11.0.86", "video decoding, NMS and the colour detector"),
+    "yaml": ("pyyaml", "colour-detector configuration files"),
+}
+
+
+class MissingDependencyError(PbdBtError):
+    """An optional perception package is not installed."""
+
+
+def require(module: str) -> Any:
+    """Import ``module`` or raise :class:`MissingDependencyError` saying what to install."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        pkg, why = PACKAGES.get(module, (module, "perception"))
+        raise MissingDependencyError(
+            f"the Python package {pkg.split('=')[0]!r} (import name {module!r}, needed for {why}) is not "
+            f"installed or cannot be imported ({exc}); install the perception extra: {PERCEPTION_EXTRA}"
+            f" (or: pip install '{pkg}')") from None
+
+
+class HandBackend(Protocol):
+    name: str
+
+    def process(self, frame_bgr: np.ndarray) -> list: ...
+
+    def close(self) -> None: ...
+
+
+class ObjectDetector(Protocol):
+    name: str
+
+    def detect(self, frame_bgr: np.ndarray) -> Any: ...
+
+    def close(self) -> None: ...
+
+
+def _colour_path(spec: str) -> Path | None:
+    for prefix in ("colour:", "color:"):
+        if spec.startswith(prefix):
+            return Path(spec[len(prefix):])
+    return None
+
+
+def make_detector(spec: str | None, *, classes: str | Path | Mapping[int, str] | None = None,
+                  layout: str = "auto", conf: float = 0.3, nms_iou: float = 0.45,
+                  threads: int | None = None) -> ObjectDetector | None:
+    """``None``/``"default"``: YOLOX-Nano from the model cache; ``"none"``: no objects;
+    ``"colour:CONFIG.yaml"``: the colour detector; ``"MODEL.onnx"``: an ONNX YOLO-family model."""
+    if spec is not None and spec.strip().lower() == "none":
+        return None
+    if spec is None or spec in ("default", "yolox", "yolox_nano"):
+        from .models import default_model_path
+        path = default_model_path()
+        return _onnx(path, classes, layout, conf, nms_iou, threads)
+    cpath = _colour_path(spec)
+    if cpath is not None:
+        from .colour import ColourDetector
+        return ColourDetector.from_yaml(cpath, role="objects")
+    p = Path(spec)
+    if p.suffix.lower() != ".onnx" and not p.is_file():
+        raise InputError(f"unknown detector {spec!r}", path=spec,
+                         expected="MODEL.onnx, colour:CONFIG.yaml, default or none")
+    return _onnx(p, classes, layout, conf, nms_iou, threads)
+
+
+def _onnx(path: Path, classes: Any, layout: str, conf: float, nms_iou: float, threads: int | None) -> ObjectDetector:
+    from .onnx_detector import OnnxDetector
+    return OnnxDetector(path, classes=classes, layout=layout, conf=conf, nms_iou=nms_iou, threads=threads)
+
+
+def make_hands(spec: str | None, *, mirrored: bool = False, input_width: int | None = None) -> HandBackend | None:
+    """``"mediapipe"`` (default: the Hands model, lite), ``"mediapipe-full"`` (the full hand
+    landmark model), ``"colour:CONFIG.yaml"`` (glove colours), ``"none"``."""
+    s = (spec or "mediapipe").strip()
+    if s.lower() == "none":
+        return None
+    if s.lower() in ("mediapipe", "mediapipe-lite", "mediapipe-full"):
+        from .mediapipe_backend import MediaPipeHands
+        return MediaPipeHands(model_complexity=1 if s.lower() == "mediapipe-full" else 0,
+                              mirrored=mirrored, input_width=input_width)
+    cpath = _colour_path(s)
+    if cpath is not None:
+        from .colour import ColourDetector
+        return ColourDetector.from_yaml(cpath, role="hands")
+    raise InputError(f"unknown hand backend {spec!r}", expected="mediapipe, mediapipe-full, colour:CONFIG.yaml or none")

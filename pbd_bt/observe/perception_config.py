@@ -1,0 +1,66 @@
+"""Settings of video observation (:func:`pbd_bt.observe.video.observe_video`), one frozen dataclass.
+
+The defaults were chosen to run at >= 30 fps on 640x480 video with 2 CPU cores: mediapipe Hands
+(lite) on every frame (~10 ms), YOLOX-Nano (~10 ms idle, 30-40 ms on busy cores) on every other
+frame (objects on a table move slowly; the tracker interpolates the frame between), Pose (~20 ms)
+only on frames where the hand model found no hand. Measured on a 640x480 clip, 2 shared cores:
+about 60 fps idle, 26-62 fps (median 44) with the cores busy with other work; the detector on every
+frame: 47 fps idle, 20-32 fps busy. ``meta["processing_fps"]`` of every result records the rate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Mapping
+
+from .tracker import HandSideConfig, TrackerConfig
+
+POSE_MODES = ("fallback", "on", "off")
+CLASS_FILTERS = ("ontology", "all")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    hands: str = "mediapipe"          # mediapipe | mediapipe-full | colour:CONFIG.yaml | none
+    pose: str = "fallback"            # fallback: Pose only where Hands found no hand | on | off
+    detector: str | None = None       # None: YOLOX-Nano from the model cache | MODEL.onnx | colour:CFG | none
+    classes: str | None = None        # class-name file for the detector
+    layout: str = "auto"              # ONNX output layout (auto | yolox | yolov5 | yolov8 | end2end)
+    conf: float = 0.3                 # detector score threshold
+    nms_iou: float = 0.45             # detector NMS overlap (YOLOX's own default)
+    detect_every: int = 2             # run the object detector on every N-th frame
+    hand_every: int = 1               # run the hand model on every N-th frame (gaps interpolated)
+    hand_input_width: int | None = None  # downscale frames to this width for the hand model
+    mirrored: bool = False            # the video is mirrored (selfie camera)
+    class_filter: str = "ontology"    # keep classes the ontology knows (+ dining table) | all
+    require_hands: bool = True        # no hand in any frame is an error
+    threads: int | None = None        # onnxruntime intra-op threads (default: min(2, cores))
+    tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(max_gap=8, smooth=3))
+    hand_sides: HandSideConfig = field(default_factory=HandSideConfig)
+
+    def __post_init__(self) -> None:
+        if self.pose not in POSE_MODES:
+            raise ValueError(f"pose must be one of {POSE_MODES}, got {self.pose!r}")
+        if self.class_filter not in CLASS_FILTERS:
+            raise ValueError(f"class_filter must be one of {CLASS_FILTERS}, got {self.class_filter!r}")
+        if self.detect_every < 1 or self.hand_every < 1:
+            raise ValueError("detect_every and hand_every must be >= 1")
+
+    def with_(self, **changes: Any) -> "PerceptionConfig":
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def to_meta(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = {g.name: getattr(v, g.name) for g in fields(v)} if hasattr(v, "__dataclass_fields__") else v
+        return out
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> "PerceptionConfig":
+        d = dict(data)
+        if isinstance(d.get("tracker"), Mapping):
+            d["tracker"] = TrackerConfig(**d["tracker"])
+        if isinstance(d.get("hand_sides"), Mapping):
+            d["hand_sides"] = HandSideConfig(**d["hand_sides"])
+        return cls(**d)

@@ -1,0 +1,297 @@
+"""Video observation: a video file (mp4, avi, anything OpenCV decodes) or a folder of images ->
+:class:`~pbd_bt.demo.Demonstration` (2D, pixels, ``up=(0, -1)``).
+
+Per frame:
+
+* hands — the hand backend (default mediapipe Hands; wrists = landmark 0, handedness flipped for
+  an unmirrored camera), with mediapipe Pose wrists as a fallback on frames where the hand model
+  found no hand (``pose="fallback"``); left/right by :func:`~pbd_bt.observe.tracker.assign_hand_sides`;
+* objects — the object detector (default YOLOX-Nano, COCO) on every ``detect_every``-th frame
+  (default 2; the tracker interpolates the frames between), in a worker thread while the hand
+  model runs; classes the ontology does not know are dropped (and
+  ``person``); detections are tracked by :class:`~pbd_bt.observe.tracker.IoUTracker`;
+* the table region ``T`` is a ``dining table`` box seen in the first second, when there is one.
+
+Bad input raises :class:`~pbd_bt.errors.InputError` naming the file: a file OpenCV cannot open, a
+video it opens but decodes no frame of (unsupported codec), no hand in any frame. Nothing is
+written here; the CLI saves the result atomically once it is complete.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from ..demo import Demonstration
+from ..errors import InputError
+from .backends import make_detector, make_hands, require
+from .perception_config import PerceptionConfig
+from .tracker import HandCandidate, IoUTracker, assign_hand_sides, table_from_objects
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+DEFAULT_FPS = 30.0
+#: COCO classes kept when the ontology module cannot be loaded (the tabletop ones it models).
+FALLBACK_CLASSES = frozenset({"bottle", "wine glass", "cup", "bowl", "vase", "potted plant", "dining table",
+                              "spoon", "knife", "fork", "banana", "apple", "orange"})
+
+
+@dataclass
+class FrameSource:
+    """Frames of a video file or image folder. ``fps`` is None when the source has none."""
+
+    path: Path
+    fps: float | None
+    size: tuple[int, int]          # (width, height) px
+    count: int | None              # frames announced by the container (may be wrong), or files
+    _iter: Callable[[], Iterator[np.ndarray]]
+    #: the input's own frame numbers (image folders: the numbers in the file names, when distinct)
+    indices: list[int] | None = None
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self._iter()
+
+
+def _numeric_key(p: Path) -> tuple:
+    nums = re.findall(r"\d+", p.stem)
+    return (int(nums[-1]) if nums else -1, p.name)
+
+
+def open_frames(path: str | Path) -> FrameSource:
+    """Open a video or an image folder; errors name the file and what was expected."""
+    cv2 = require("cv2")
+    p = Path(path)
+    if p.is_dir():
+        files = sorted((f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES), key=_numeric_key)
+        if not files:
+            raise InputError("folder holds no images", path=str(p),
+                             expected=f"image files ({', '.join(IMAGE_SUFFIXES)}) or a video file")
+        first = cv2.imread(str(files[0]))
+        if first is None:
+            raise InputError("cannot decode image", path=str(files[0]), expected="an image OpenCV can read")
+        size = (first.shape[1], first.shape[0])
+
+        def images() -> Iterator[np.ndarray]:
+            for i, f in enumerate(files):
+                img = first if i == 0 else cv2.imread(str(f))
+                if img is None:
+                    raise InputError("cannot decode image", path=str(f), frame=i, expected="an image OpenCV can read")
+                if (img.shape[1], img.shape[0]) != size:
+                    raise InputError(f"image is {img.shape[1]}x{img.shape[0]}, the first one {size[0]}x{size[1]}",
+                                     path=str(f), frame=i, expected="all images the same size")
+                yield img
+        nums = [_numeric_key(f)[0] for f in files]
+        indices = nums if min(nums) >= 0 and len(set(nums)) == len(nums) else None
+        return FrameSource(p, None, size, len(files), images, indices)
+    if not p.is_file():
+        raise InputError("video not found", path=str(p), expected="a video file or a folder of images")
+    if p.stat().st_size == 0:
+        raise InputError("video file is empty", path=str(p), expected="an mp4/avi video OpenCV can decode")
+    cap = cv2.VideoCapture(str(p))
+    if not cap.isOpened():
+        raise InputError("OpenCV cannot open this file as a video (corrupt, or not a video)", path=str(p),
+                         expected="an mp4/avi video OpenCV can decode, or a folder of images")
+    ok, first = cap.read()
+    if not ok or first is None:
+        cap.release()
+        raise InputError("OpenCV opened the file but decoded no frame (unsupported codec or corrupt video)",
+                         path=str(p), expected="a video with frames OpenCV's FFmpeg backend can decode "
+                                               "(e.g. H.264 mp4, MJPG avi)")
+    fps = cap.get(cv2.CAP_PROP_FPS)
+    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) or None
+    size = (first.shape[1], first.shape[0])
+
+    def frames() -> Iterator[np.ndarray]:
+        try:
+            yield first
+            while True:
+                ok, f = cap.read()
+                if not ok:
+                    break
+                yield f
+        finally:
+            cap.release()
+    return FrameSource(p, float(fps) if fps and 0 < fps < 1000 else None, size, count, frames)
+
+
+def make_class_filter(mode: str) -> tuple[Callable[[str], bool], str]:
+    """Which detector classes to keep: ``(keep(label) -> bool, description)``.
+
+    ``"ontology"``: classes :meth:`pbd_bt.ontology.Ontology.resolve` knows, plus ``dining table``
+    (it gives the table region); never ``person`` (the demonstrator). Falls back to a built-in
+    list of tabletop COCO classes when the ontology cannot be loaded. ``"all"``: all but person.
+    """
+    if mode == "all":
+        return (lambda label: label.strip().lower() != "person"), "all classes but person"
+    try:
+        from ..ontology import Ontology  # type: ignore[attr-defined]
+        try:
+            onto = Ontology.load(reason=False)  # names only: no reasoner (Java) needed for a filter
+        except TypeError:
+            onto = Ontology.load()
+    except Exception as exc:  # not written yet, owlready2 missing, broken file: degrade, say so
+        print(f"pbd-bt: warning: ontology not available ({type(exc).__name__}: {exc}); keeping the built-in "
+              f"tabletop classes {sorted(FALLBACK_CLASSES)}", file=sys.stderr)
+        return (lambda label: label.strip().lower() in FALLBACK_CLASSES), "built-in tabletop classes"
+    cache: dict[str, bool] = {}
+
+    def keep(label: str) -> bool:
+        key = label.strip().lower()
+        if key == "person":
+            return False
+        if key == "dining table":
+            return True
+        if key not in cache:
+            try:
+                cache[key] = onto.resolve(label) is not None
+            except Exception:  # unknown names may raise (KeyError, LookupError, ...)
+                cache[key] = False
+        return cache[key]
+    return keep, "classes the ontology resolves"
+
+
+def _merge_pose(hands: list[HandCandidate], pose: list[HandCandidate], diag: float) -> list[HandCandidate]:
+    """Add pose wrists that are not already a hand the hand model found (same wrist within 8 %)."""
+    out = list(hands)
+    for c in pose:
+        if all(np.linalg.norm(c.position - h.position) > 0.08 * diag for h in hands):
+            out.append(c)
+    return out[:2] if len(out) > 2 else out
+
+
+def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, fps: float | None = None,
+                  max_frames: int | None = None, progress: bool = True, hands_backend: Any = None,
+                  detector: Any = None) -> Demonstration:
+    """Run hand and object perception over a video and return the Demonstration.
+
+    ``config``: :class:`PerceptionConfig` (backends, frame strides, tracker settings).
+    ``fps`` overrides the container's frame rate (required for image folders, else 30 with a
+    warning). ``hands_backend`` / ``detector``: ready backend objects instead of the config's specs
+    (``detector=False``: no objects). ``meta`` records backends, timings and hand coverage.
+    """
+    cfg = config or PerceptionConfig()
+    src = open_frames(path)
+    W, H = src.size
+    diag = float(np.hypot(W, H))
+    meta: dict[str, Any] = {"importer": "video"}
+    if fps is None:
+        if src.fps is None:
+            print(f"pbd-bt: warning: {src.path}: no frame rate in the input; assuming {DEFAULT_FPS:g} fps "
+                  "(pass --fps)", file=sys.stderr)
+            meta["fps_assumed"] = True
+        fps = src.fps or DEFAULT_FPS
+    hb = hands_backend if hands_backend is not None else make_hands(cfg.hands, mirrored=cfg.mirrored,
+                                                                     input_width=cfg.hand_input_width)
+    pose = None
+    if cfg.pose != "off" and hb is not None and getattr(hb, "name", "").startswith("mediapipe"):
+        from .backends.mediapipe_backend import MediaPipePose
+        pose = MediaPipePose()
+    if detector is False:
+        det = None
+    elif detector is not None:
+        det = detector
+    else:
+        det = make_detector(cfg.detector, classes=cfg.classes, layout=cfg.layout, conf=cfg.conf,
+                            nms_iou=cfg.nms_iou, threads=cfg.threads)
+    keep, filter_desc = (lambda label: True), "none"
+    if det is not None and getattr(det, "name", "").startswith("onnx:"):
+        keep, filter_desc = make_class_filter(cfg.class_filter)
+    tracker = IoUTracker(cfg.tracker)
+    candidates: list[list[HandCandidate]] = []
+    timing = {"decode": 0.0, "hands": 0.0, "pose": 0.0, "detect": 0.0}
+    n_hand_frames = n_pose_frames = n_det_frames = 0
+    dropped_labels: dict[str, int] = {}
+    total = src.count if max_frames is None else min(src.count or max_frames, max_frames)
+    pool = ThreadPoolExecutor(max_workers=1) if det is not None else None
+
+    def run_det(frame: np.ndarray) -> tuple[Any, float]:
+        t = time.perf_counter()
+        d = det.detect(frame)
+        return d, time.perf_counter() - t
+
+    from tqdm import tqdm
+    bar = tqdm(total=total, unit="frame", desc=src.path.name, disable=None if progress else True, file=sys.stderr)
+    t_start = time.perf_counter()
+    row = 0
+    try:
+        it = iter(src)
+        while max_frames is None or row < max_frames:
+            t0 = time.perf_counter()
+            frame = next(it, None)
+            timing["decode"] += time.perf_counter() - t0
+            if frame is None:
+                break
+            fut = pool.submit(run_det, frame) if pool is not None and row % cfg.detect_every == 0 else None
+            cands: list[HandCandidate] = []
+            if hb is not None and row % cfg.hand_every == 0:
+                t0 = time.perf_counter()
+                cands = hb.process(frame)
+                timing["hands"] += time.perf_counter() - t0
+                if pose is not None and (cfg.pose == "on" or not cands):
+                    t0 = time.perf_counter()
+                    pc = pose.process(frame)
+                    timing["pose"] += time.perf_counter() - t0
+                    n_pose_frames += 1
+                    cands = _merge_pose(cands, pc, diag)
+            if cands:
+                n_hand_frames += 1
+            candidates.append(cands)
+            if fut is not None:
+                d, dt = fut.result()
+                timing["detect"] += dt
+                n_det_frames += 1
+                ok = [i for i, label in enumerate(d.labels) if keep(label)]
+                for i, label in enumerate(d.labels):
+                    if i not in ok:
+                        dropped_labels[label] = dropped_labels.get(label, 0) + 1
+                tracker.update(row, d.select(ok))
+            row += 1
+            bar.update(1)
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.shutdown(wait=True)
+        for b in (hb, pose, det):
+            if b is not None and hasattr(b, "close"):
+                b.close()
+    wall = time.perf_counter() - t_start
+    n = row
+    if n == 0:
+        raise InputError("no frames read", path=str(src.path), expected="at least one frame")
+    if src.count and max_frames is None and n < 0.9 * src.count and src.path.is_file():
+        print(f"pbd-bt: warning: {src.path}: decoded {n} of the {src.count} frames the container announces "
+              "(truncated or damaged video?)", file=sys.stderr)
+    if hb is not None and cfg.require_hands and n_hand_frames == 0:
+        raise InputError(f"no hands found in any of the {n} frames (backend {hb.name})", path=str(src.path),
+                         expected="a video showing the demonstrator's hands (or --hands colour:CONFIG for gloves, "
+                                  "--allow-no-hands to accept a demonstration without hands)")
+    frames = np.asarray(src.indices[:n]) if src.indices else np.arange(n)
+    hside = cfg.hand_sides
+    if cfg.hand_every > 1 and hside.max_gap < cfg.hand_every - 1:
+        from dataclasses import replace
+        hside = replace(hside, max_gap=cfg.hand_every - 1)
+    hands, hstats = assign_hand_sides(candidates, image_size=(W, H), frames=frames, config=hside)
+    objects = tracker.tracks(n, frames)
+    table = table_from_objects(objects, n_first=max(1, int(round(fps))))
+    meta.update({
+        "backends": {"hands": getattr(hb, "name", None), "pose": getattr(pose, "name", None) if pose else None,
+                     "detector": getattr(det, "name", None)},
+        "class_filter": filter_desc,
+        "dropped_classes": dropped_labels,
+        "frames_with_hand_candidates": n_hand_frames,
+        "hand_fraction": round(n_hand_frames / n, 4),
+        "pose_frames": n_pose_frames,
+        "detector_frames": n_det_frames,
+        "hand_sides": hstats,
+        "processing_fps": round(n / wall, 2) if wall > 0 else None,
+        "timing_s": {k: round(v, 3) for k, v in timing.items()},
+        "config": cfg.to_meta(),
+    })
+    return Demonstration(source=str(src.path), fps=float(fps), frames=frames, dim=2, units="px", up=(0.0, -1.0),
+                         hands=hands, objects=objects, table=table, image_size=(W, H), meta=meta)
