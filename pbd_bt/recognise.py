@@ -154,10 +154,31 @@ def parse_action_defs(text: str, path: str) -> list[ActionDef]:
     return out
 
 
-def load_action_defs(paths: Iterable[str | Path] = ()) -> list[ActionDef]:
-    """The built-in definitions followed by user files; a user action may not reuse a built-in name."""
+ACTIONS_ENTRY_POINT_GROUP = "pbd_bt.actions"
+
+
+def plugin_action_files() -> list[Path]:
+    """Definition files installed plugins register under the ``pbd_bt.actions`` entry-point group
+    (each entry point names a module attribute holding the file's path)."""
+    from importlib.metadata import entry_points
+    out = []
+    for ep in sorted(entry_points(group=ACTIONS_ENTRY_POINT_GROUP), key=lambda e: e.name):
+        try:
+            value = ep.load()
+        except Exception as exc:  # a broken plugin must say which one
+            raise InputError(f"action plugin {ep.name!r} ({ep.value}) failed to load: {exc}") from None
+        out.append(Path(str(value)))
+    return out
+
+
+def load_action_defs(paths: Iterable[str | Path] = (), *, plugins: bool = True) -> list[ActionDef]:
+    """The built-in definitions, then installed plugins' files, then user files; a name may be
+    defined only once (a user file repeating a plugin's file is skipped)."""
     defs: dict[str, ActionDef] = {}
-    for i, p in enumerate([package_data("actions.yaml"), *paths]):
+    files = [package_data("actions.yaml"), *(plugin_action_files() if plugins else [])]
+    given = [Path(p) for p in paths]
+    files += [p for p in given if all(p.resolve() != f.resolve() for f in files if f.exists())]
+    for i, p in enumerate(files):
         p = Path(p)
         try:
             text = p.read_text(encoding="utf-8")

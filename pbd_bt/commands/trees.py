@@ -1,0 +1,265 @@
+"""``pbd-bt validate / show / run / skills / convert``: tree files and the skill registry.
+
+Heavy imports stay inside the handlers; nothing here imports sapien or mani_skill (a run with
+``--scene`` is delegated to :func:`pbd_bt.sim.runner.run_tree_file`, imported only then).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "validate", help="check tree files (YAML or BT.CPP v4 XML) against the skill registry",
+        description="Exit 0 if every file is valid, 2 with file:line messages otherwise.")
+    p.add_argument("trees", nargs="+", metavar="TREE", help="tree file (.yaml or .xml)")
+    p.set_defaults(func=cmd_validate)
+
+    p = subparsers.add_parser("show", help="print a tree; optionally render it with graphviz")
+    p.add_argument("tree", metavar="TREE")
+    p.add_argument("--png", metavar="OUT", help="also write a PNG picture (needs graphviz 'dot')")
+    p.add_argument("--svg", metavar="OUT", help="also write an SVG picture (needs graphviz 'dot')")
+    p.add_argument("--py-trees", action="store_true",
+                   help="print py_trees' own unicode rendering of the built tree instead")
+    p.set_defaults(func=cmd_show)
+
+    p = subparsers.add_parser(
+        "run", help="execute a tree: --mock (deterministic fake world) or --scene (simulation)",
+        description="Exit 0 if the tree succeeded, 1 if it failed or ran out of ticks/time, "
+                    "2 for bad input.")
+    p.add_argument("tree", metavar="TREE")
+    p.add_argument("--mock", action="store_true", help="run against the MockWorld")
+    p.add_argument("--scene", metavar="SCENE",
+                   help="run in the simulator with this scene file (sim_scenes/*.yaml)")
+    p.add_argument("--video", metavar="MP4", help="simulation: also render the run to a video")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed (mock: random failures; simulation: scene randomisation)")
+    p.add_argument("--fail", action="append", default=[], metavar="NODE=REASON",
+                   help="inject one failure into a node or skill, e.g. grasp_can=grasp_lost "
+                        "(NODE=REASON*N for N attempts, *all for every attempt); repeatable")
+    p.add_argument("--fail-rate", type=float, default=0.0, metavar="P",
+                   help="fail each job with probability P (mock; drawn from --seed)")
+    p.add_argument("--ticks-per-job", type=int, default=3, metavar="N",
+                   help="mock: ticks each job takes (default 3)")
+    p.add_argument("--max-ticks", type=int, default=None, metavar="N",
+                   help="tick budget (default: 1000 for --mock, the simulator's own otherwise)")
+    p.add_argument("-o", "--output", "--report", dest="output", metavar="REPORT",
+                   help="write the JSON report here (atomically)")
+    p.set_defaults(func=cmd_run)
+
+    p = subparsers.add_parser("skills", help="list registered skills and their ports")
+    p.add_argument("--format", choices=("yaml", "json", "text"), default="text")
+    p.set_defaults(func=cmd_skills)
+
+    p = subparsers.add_parser("convert", help="convert a tree between YAML and BT.CPP v4 XML "
+                                              "(by file suffix)")
+    p.add_argument("source", metavar="IN")
+    p.add_argument("target", metavar="OUT")
+    p.set_defaults(func=cmd_convert)
+
+
+def _problems(exc: Exception) -> list[str]:
+    problems = getattr(exc, "problems", None)
+    return [str(p) for p in problems] if problems else [str(exc)]
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from pbd_bt.errors import PbdBtError
+    from pbd_bt.trees import count_nodes, load_any, skills_used
+
+    failed = 0
+    for path in args.trees:
+        try:
+            spec = load_any(path)
+        except PbdBtError as exc:
+            failed += 1
+            problems = _problems(exc)
+            for line in problems:
+                print(line, file=sys.stderr)
+            print(f"INVALID: {path}: {len(problems)} problem{'s' * (len(problems) != 1)}",
+                  file=sys.stderr)
+            continue
+        print(f"OK: {path}: {count_nodes(spec)} nodes, skills used: {', '.join(skills_used(spec))}")
+    return 2 if failed else 0
+
+
+def render_tree(spec: Any, registry: Any = None) -> str:
+    """Unicode outline of a spec with subtrees expanded and leaf parameters shown."""
+    from pbd_bt.trees import (Inverter, Parallel, Retry, Selector, Sequence, SkillNode,
+                              SubtreeRef, Timeout, expanded_nodes)
+
+    def label(node: Any, params: dict[str, Any]) -> str:
+        if isinstance(node, SkillNode):
+            args = ", ".join(f"{k}={_fmt(v)}" for k, v in params.items())
+            return f"{node.name}: {node.skill}({args})"
+        if isinstance(node, Sequence):
+            return f"[sequence] {node.name}"
+        if isinstance(node, Selector):
+            return f"[selector] {node.name}"
+        if isinstance(node, Parallel):
+            return f"[parallel {node.policy}] {node.name}"
+        if isinstance(node, Retry):
+            return f"[retry: up to {node.num_failures} failures] {node.name}"
+        if isinstance(node, Timeout):
+            return f"[timeout {node.seconds:g} s] {node.name}"
+        if isinstance(node, Inverter):
+            return f"[inverter] {node.name}"
+        if isinstance(node, SubtreeRef):
+            remap = ", ".join(f"{k}={v}" for k, v in node.remap.items())
+            return f"[subtree {node.subtree}] {node.name}" + (f" ({remap})" if remap else "")
+        return repr(node)
+
+    items = list(expanded_nodes(spec))
+    lines = []
+    # a node is the last child when no later item at the same depth appears before a shallower one
+    for i, (depth, node, params) in enumerate(items):
+        prefix = ""
+        for d in range(1, depth + 1):
+            last = True
+            for later_depth, _, _ in items[i + 1:]:
+                if later_depth < d:
+                    break
+                if later_depth == d:
+                    last = False
+                    break
+            if d == depth:
+                prefix += "└── " if last else "├── "
+            else:
+                prefix += "    " if last else "│   "
+        lines.append(prefix + label(node, params))
+    return "\n".join(lines)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from pbd_bt.errors import InputError
+    from pbd_bt.trees import build_root, count_nodes, load_any, skills_used
+
+    spec = load_any(args.tree)
+    if args.py_trees or args.png or args.svg:
+        import py_trees
+
+        root = build_root(spec)
+    if args.py_trees:
+        print(py_trees.display.unicode_tree(root))
+    else:
+        print(f"{spec.name}  ({count_nodes(spec)} nodes; skills: {', '.join(skills_used(spec))})")
+        print(render_tree(spec))
+    for fmt, out in (("png", args.png), ("svg", args.svg)):
+        if not out:
+            continue
+        try:
+            graph = py_trees.display.dot_tree(root)
+            data = graph.create(format=fmt)
+        except Exception as exc:  # pydot raises several types when graphviz is missing/broken
+            raise InputError(f"cannot render {fmt} with graphviz ({type(exc).__name__}: {exc}); "
+                             f"install graphviz so that 'dot' is on PATH", path=out) from None
+        from pbd_bt.fileio import atomic_path
+
+        with atomic_path(out) as tmp:
+            tmp.write_bytes(data)
+        print(f"wrote {out}")
+    return 0
+
+
+def _parse_fail(items: list[str]) -> dict[str, Any]:
+    from pbd_bt.errors import InputError
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, reason = item.partition("=")
+        if not sep or not key or not reason:
+            raise InputError(f"--fail {item!r}: expected NODE=REASON (e.g. grasp_can=grasp_lost)")
+        times: int = 1
+        if "*" in reason:
+            reason, _, count = reason.partition("*")
+            if count == "all":
+                times = -1
+            elif count.isdigit() and int(count) >= 1:
+                times = int(count)
+            else:
+                raise InputError(f"--fail {item!r}: expected REASON*N or REASON*all")
+        out[key] = {"reason": reason, "times": times}
+    return out
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from pbd_bt.errors import InputError
+
+    if args.mock == bool(args.scene):
+        raise InputError("give either --mock (deterministic fake world) or --scene SCENE "
+                         "(simulation)")
+    if not args.mock:
+        if args.fail or args.fail_rate:
+            raise InputError("--fail and --fail-rate only apply to --mock runs")
+        if importlib.util.find_spec("pbd_bt.sim.runner") is None:
+            raise InputError("the simulation runner (pbd_bt.sim.runner) is not available; "
+                             "use --mock")
+        from pbd_bt.sim.runner import run_tree_file  # imports the simulator lazily
+
+        extra = {} if args.max_ticks is None else {"max_ticks": args.max_ticks}
+        report = run_tree_file(args.tree, args.scene, seed=args.seed, video=args.video,
+                               report_path=args.output, **extra)
+        print(report.summary())
+        if args.output:
+            print(f"wrote {args.output}")
+        return 0 if report.succeeded else 1
+    if args.video:
+        raise InputError("--video needs a simulation run (--scene)")
+    from pbd_bt.mock import run_mock
+    from pbd_bt.trees import load_any
+
+    if args.max_ticks is None:
+        args.max_ticks = 1000
+    if args.max_ticks < 1 or args.ticks_per_job < 1:
+        raise InputError("--max-ticks and --ticks-per-job must be >= 1")
+    if not 0.0 <= args.fail_rate <= 1.0:
+        raise InputError("--fail-rate must be in [0, 1]")
+    spec = load_any(args.tree)
+    try:
+        report, _world = run_mock(spec, seed=args.seed, fail=_parse_fail(args.fail),
+                                  fail_rate=args.fail_rate, ticks_per_job=args.ticks_per_job,
+                                  max_ticks=args.max_ticks, source=args.tree)
+    except ValueError as exc:  # bad --fail reasons
+        raise InputError(str(exc)) from None
+    print(report.summary())
+    if args.output:
+        report.write(args.output)
+        print(f"wrote {args.output}")
+    return 0 if report.succeeded else 1
+
+
+def cmd_skills(args: argparse.Namespace) -> int:
+    from pbd_bt_skills.manifest import render_manifest
+
+    sys.stdout.write(render_manifest(args.format))
+    return 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from pbd_bt.errors import InputError
+    from pbd_bt.trees import load_any, save_tree
+
+    spec = load_any(args.source)
+    target = args.target.lower()
+    if target.endswith(".xml"):
+        from pbd_bt.btxml import save_xml
+
+        save_xml(spec, args.target)
+    elif target.endswith((".yaml", ".yml")):
+        save_tree(spec, args.target)
+    else:
+        raise InputError("output must end in .yaml, .yml or .xml", path=args.target)
+    print(f"wrote {args.target}")
+    return 0
