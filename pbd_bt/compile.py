@@ -212,6 +212,8 @@ def compile_actions(seq: ActionSequence, *, scene_objects: Mapping[str, str] | N
                                             remap=remap, provenance=Provenance(activity=act, source=seq.source)))
             i = j
     tree_name = _ident(name or "demonstration")
+    if tree_name in subtrees:  # a tree and its activity subtree cannot share a name
+        tree_name += "_task"
     objects = {}
     if scene_objects is not None:
         used = {v for n in iter_nodes(Seq(name="x", children=tuple(root_children))) for v in
