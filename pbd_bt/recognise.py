@@ -319,7 +319,12 @@ def _hold_start(fd: FrameData, ep: Episode, d: ActionDef) -> Action | None:
     conf = float(np.clip(0.5 * ep.near_fraction + 0.5 * min(1.0, ep.max_disp / (2 * fd.lift)), 0, 1))
     conf *= 0.8 + 0.2 * min(1.0, float(c9.sum()) / max(1, 2 * fd.th_n))
     cons = d.object.constraint_ids("object") + ["C5", "C7", "C9"]
-    return Action(d.name, ep.hand, ep.obj, None, ep.start, int(end), round(conf, 3), tuple(cons))
+    # the pick begins when the grasp does: shortly (th_n) before the object first moves with the
+    # hand, not when the approaching hand first comes within th_d
+    moving = np.nonzero(c9)[0]
+    start = ep.start + max(0, int(moving[0]) - fd.th_n) if len(moving) else ep.start
+    start = min(start, int(end) - fd.th_n + 1) if end - fd.th_n + 1 >= ep.start else ep.start
+    return Action(d.name, ep.hand, ep.obj, None, int(start), int(end), round(conf, 3), tuple(cons))
 
 
 def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, str | None]:
@@ -387,6 +392,15 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
                 ok &= got >= frac
             if not ok:
                 continue
+            if d.coverage:
+                # the action lasts while what characterises it happens (the tilt of a pour), not
+                # the whole time the object is over the target: trim to its coverage frames
+                cov = np.zeros(b - a + 1, bool)
+                for cid, _ in d.coverage:
+                    cov |= close_gaps(cov_arrays[cid][a:b + 1], fd.gap)
+                hit = np.nonzero(cov)[0]
+                if len(hit):
+                    a, b = a + max(0, int(hit[0]) - fd.th_n), a + min(b - a, int(hit[-1]) + fd.th_n)
             cons = d.object.constraint_ids("object") + (d.target.constraint_ids("target") if d.target else [])
             cons += ["C9"] if "C9" not in d.frame_constraints else []
             cons += list(d.frame_constraints) + [cid for cid, _ in d.coverage if cid not in d.frame_constraints]
@@ -447,6 +461,26 @@ def stitch_identity_switches(demo: Demonstration, max_gap: int, max_dist: float)
     return demo.with_(objects=tracks, meta=meta), merged
 
 
+def _partition_episodes(actions: list[Action], episodes: Sequence[Episode]) -> list[Action]:
+    """Make an episode's actions follow one another like annotators label them: the pick lasts
+    until the first action inside the episode begins, the place starts when the last one ends."""
+    import dataclasses
+    out = list(actions)
+    for ep in episodes:
+        mine = [i for i, a in enumerate(out) if a.hand == ep.hand and a.object == ep.obj
+                and ep.start <= a.start_frame and a.end_frame <= max(ep.end, a.end_frame) and a.start_frame <= ep.end]
+        inner = sorted((out[i] for i in mine if out[i].action not in ("pick", "place")), key=lambda a: a.start_frame)
+        if not inner:
+            continue
+        for i in mine:
+            a = out[i]
+            if a.action == "pick" and inner[0].start_frame > a.start_frame:
+                out[i] = dataclasses.replace(a, end_frame=inner[0].start_frame - 1)
+            elif a.action == "place" and inner[-1].end_frame < a.end_frame:
+                out[i] = dataclasses.replace(a, start_frame=inner[-1].end_frame + 1)
+    return out
+
+
 def recognise(demo: Demonstration, ontology=None, params: Params | None = None, *,
               action_files: Sequence[str | Path] = (), grammar: str | Path | None = None,
               defs: Sequence[ActionDef] | None = None,
@@ -489,6 +523,7 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
                                      "frames": [ep.start, ep.end], "why": why})
             else:
                 actions.extend(_during(fd, ep, d, same_hand_others))
+    actions = _partition_episodes(actions, episodes)
     # map positions back to the input's own frame indices
     fr = demo.frames
     actions = [Action(a.action, a.hand, a.object, a.target, int(fr[a.start_frame]), int(fr[a.end_frame]),
