@@ -27,7 +27,36 @@ def cmd_bench(args) -> int:
             json.dump(out, sys.stdout, indent=1)
         else:
             write_json_atomic(args.json, out)
+    if args.readme:
+        update_readme(args.readme, out)
+        print(f"updated the bench table in {args.readme}")
     return 1 if failed else 0
+
+
+START, END = "<!-- bench:start -->", "<!-- bench:end -->"
+
+
+def markdown_table(out: dict) -> str:
+    m = out["machine"]
+    lines = [f"`pbd-bt bench{' --quick' if out['quick'] else ''}` on {m['cpus']} CPUs, Python {m['python']} "
+             f"({m['machine']}); medians of repeated runs in one process.", "",
+             "| stage | figure | value |", "|---|---|---|"]
+    for st, res in out["stages"].items():
+        for k, v in res.items():
+            if isinstance(v, (int, float, str)) and k not in ("clip",):
+                lines.append(f"| {st} | {k} | {v} |")
+    return "\n".join(lines)
+
+
+def update_readme(path: str, out: dict) -> None:
+    from ..errors import InputError
+    from ..fileio import write_text_atomic
+    text = open(path, encoding="utf-8").read()
+    if START not in text or END not in text:
+        raise InputError(f"no {START} ... {END} markers", path=path)
+    head, rest = text.split(START, 1)
+    _, tail = rest.split(END, 1)
+    write_text_atomic(path, head + START + "\n" + markdown_table(out) + "\n" + END + tail)
 
 
 def register(sub) -> None:
@@ -37,4 +66,5 @@ def register(sub) -> None:
                    help=f"stages to run ({', '.join(STAGES)}; default all)")
     p.add_argument("--quick", action="store_true", help="small inputs (CI)")
     p.add_argument("--json", help="write the figures as JSON (a file, or -)")
+    p.add_argument("--readme", help="rewrite the bench table between the markers in this README")
     p.set_defaults(func=cmd_bench)
