@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,6 +61,16 @@ class ActionSequence:
     def save(self, path: str | Path) -> None:
         write_json_atomic(path, self.to_json())
 
+    def describe(self, indent: str = "  ") -> str:
+        """Human-readable listing: one line per action (with its constraints), then activities."""
+        lines = []
+        for i, a in enumerate(self.actions):
+            tgt = f" -> {a.target}" if a.target else ""
+            lines.append(f"{indent}[{i}] {a.action:<6} {a.hand:<5} {a.object}{tgt}  frames {a.start_frame}-"
+                         f"{a.end_frame}  conf {a.confidence:.2f}  [{' '.join(a.constraints)}]")
+        lines += [f"{indent}activity {act.name}: actions {list(act.actions)}" for act in self.activities]
+        return "\n".join(lines) if lines else f"{indent}no actions recognised"
+
 
 def actions_from_json(data: Any, path: str = "<memory>") -> ActionSequence:
     """Parse and validate ``pbd_bt.actions/1`` JSON."""
@@ -99,13 +108,20 @@ def actions_from_json(data: Any, path: str = "<memory>") -> ActionSequence:
 
 
 def load_actions(path: str | Path) -> ActionSequence:
+    from .fileio import read_json
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path=str(p)) from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
+    data = read_json(p, expected=f"{FORMAT} JSON")
     return actions_from_json(data, str(p))
+
+
+def actions_file_or_none(path: str | Path) -> ActionSequence | None:
+    """The ActionSequence if ``path`` is a ``pbd_bt.actions/1`` file, None for any other input
+    (a demonstration, a folder); a malformed JSON file is an error."""
+    p = Path(path)
+    if not (p.is_file() and p.suffix == ".json"):
+        return None
+    from .fileio import read_json
+    data = read_json(p)
+    if isinstance(data, dict) and data.get("format") == FORMAT:
+        return actions_from_json(data, str(p))
+    return None

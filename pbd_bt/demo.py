@@ -27,7 +27,6 @@ File format ``pbd_bt.demo/1`` (JSON)::
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -282,15 +281,7 @@ def demo_from_json(data: Any, path: str = "<memory>") -> Demonstration:
 
 def load_demo(path: str | Path) -> Demonstration:
     """Read a ``*.demo.json`` file; errors name the file (and line for JSON syntax errors)."""
+    from .fileio import read_json
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path=str(p)) from None
-    if not text.strip():
-        raise InputError("file is empty", path=str(p), expected="pbd_bt.demo/1 JSON")
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
+    data = read_json(p, expected=f"{FORMAT} JSON")
     return demo_from_json(data, str(p))

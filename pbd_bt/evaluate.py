@@ -17,7 +17,6 @@ Object names are compared by ontology class plus instance number, so ``bottel_1`
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +27,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .actions import FORMAT as ACTIONS_FORMAT, Action, ActionSequence, actions_from_json
 from .errors import InputError
+from .fileio import read_json
 
 KIT_ACTIONS = {0: "idle", 1: "approach", 2: "retreat", 3: "lift", 4: "place", 5: "hold", 6: "pour",
                7: "cut", 8: "hammer", 9: "saw", 10: "stir", 11: "screw", 12: "drink", 13: "wipe"}
@@ -49,12 +49,7 @@ class TruthAction:
 def load_kit_truth(path: str | Path) -> tuple[list[TruthAction], list[tuple[str, int, int, str]]]:
     """KIT ground truth -> (actions in pbd-bt terms, all raw frame-wise segments (hand, s, e, label))."""
     p = Path(path)
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("ground truth file not found", path=str(p)) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
+    data = read_json(p, "ground truth file")
     out: list[TruthAction] = []
     raw: list[tuple[str, int, int, str]] = []
     if not isinstance(data, dict):
@@ -88,12 +83,7 @@ def load_kit_truth(path: str | Path) -> tuple[list[TruthAction], list[tuple[str,
 def load_truth(path: str | Path, fps: float = 30.0) -> list[TruthAction]:
     """Any supported ground-truth file -> actions."""
     p = Path(path)
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("ground truth file not found", path=str(p)) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
+    data = read_json(p, "ground truth file")
     if isinstance(data, dict) and data.get("format") == ACTIONS_FORMAT:
         seq = actions_from_json(data, str(p))
         return [TruthAction(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame) for a in seq.actions]

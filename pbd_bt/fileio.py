@@ -50,3 +50,22 @@ def write_json_atomic(path: str | os.PathLike, data: Any, *, indent: int | None 
     """Serialise ``data`` as JSON to ``path`` atomically (serialisation errors leave nothing behind)."""
     text = json.dumps(data, indent=indent, allow_nan=False) + "\n"
     write_text_atomic(path, text)
+
+
+def read_json(path: str | os.PathLike, what: str = "file", expected: str | None = None) -> Any:
+    """Parse a JSON file; a missing, empty or malformed file is an :class:`InputError` naming the
+    file (and the line of a syntax error)."""
+    from .errors import InputError
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{what} not found", path=str(p)) from None
+    except IsADirectoryError:
+        raise InputError(f"{what} is a folder", path=str(p), expected=expected) from None
+    if not text.strip():
+        raise InputError(f"{what} is empty", path=str(p), expected=expected)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None

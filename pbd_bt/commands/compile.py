@@ -2,23 +2,14 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
 def cmd_compile(args) -> int:
-    from ..actions import actions_from_json
+    from ..actions import actions_file_or_none
     from ..compile import compile_actions
-    from ..errors import InputError
     src = Path(args.input)
-    seq = None
-    if src.is_file() and src.suffix == ".json":
-        try:
-            data = json.loads(src.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise InputError(f"invalid JSON: {exc.msg}", path=str(src), line=exc.lineno) from None
-        if isinstance(data, dict) and data.get("format") == "pbd_bt.actions/1":
-            seq = actions_from_json(data, str(src))
+    seq = actions_file_or_none(src)
     from ..ontology import Ontology
     onto = Ontology.load()
     if seq is None:  # a demonstration: recognise it first

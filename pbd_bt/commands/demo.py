@@ -58,12 +58,7 @@ def cmd_demo(args) -> int:
     seq = dataclasses.replace(recognise(demo, onto).sequence, source=str(demo_path))
     act_path = out / "watering_plant.actions.json"
     seq.save(act_path)
-    for i, a in enumerate(seq.actions):
-        tgt = f" -> {a.target}" if a.target else ""
-        print(f"   [{i}] {a.action:<6} {a.hand:<5} {a.object}{tgt}  frames {a.start_frame}-{a.end_frame}"
-              f"  [{' '.join(a.constraints)}]")
-    for act in seq.activities:
-        print(f"   activity {act.name}: actions {list(act.actions)}")
+    print(seq.describe("   "))
     recognised_ok = None
     if truth_actions is not None:
         recognised_ok = [a.action for a in seq.actions] == [t.action for t in truth_actions]

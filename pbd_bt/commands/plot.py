@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
@@ -12,21 +11,15 @@ def cmd_plot(args) -> int:
     from ..ontology import Ontology
     from ..plot import overlay, timeline
     from ..recognise import recognise
+    from ..actions import actions_file_or_none
     src = Path(args.input)
-    seq_given = None
+    seq_given = actions_file_or_none(src)
     demo_path = src
-    if src.is_file() and src.suffix == ".json":
-        try:
-            data = json.loads(src.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise InputError(f"invalid JSON: {exc.msg}", path=str(src), line=exc.lineno) from None
-        if isinstance(data, dict) and data.get("format") == "pbd_bt.actions/1":
-            from ..actions import actions_from_json
-            seq_given = actions_from_json(data, str(src))
-            demo_path = Path(args.demo or seq_given.source)
-            if not demo_path.exists():
-                raise InputError(f"the demonstration {demo_path} this file was recognised from is not found",
-                                 path=str(src), expected="--demo DEMO")
+    if seq_given is not None:
+        demo_path = Path(args.demo or seq_given.source)
+        if not demo_path.exists():
+            raise InputError(f"the demonstration {demo_path} this file was recognised from is not found",
+                             path=str(src), expected="--demo DEMO")
     demo = load_input(demo_path, args.format)
     rec = recognise(demo, Ontology.load(), action_files=args.actions or ())
     truth = None

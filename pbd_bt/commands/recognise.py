@@ -49,14 +49,7 @@ def cmd_recognise(args) -> int:
     seq.save(out)
     print(f"{demo.summary()}")
     print(f"active: {', '.join(rec.scene.active) or '-'}; passive: {', '.join(rec.scene.passive) or '-'}")
-    for i, a in enumerate(seq.actions):
-        tgt = f" -> {a.target}" if a.target else ""
-        print(f"  [{i}] {a.action:<6} {a.hand:<5} {a.object}{tgt}  frames {a.start_frame}-{a.end_frame}"
-              f"  conf {a.confidence:.2f}  [{' '.join(a.constraints)}]")
-    for act in seq.activities:
-        print(f"  activity {act.name}: actions {list(act.actions)}")
-    if not seq.actions:
-        print("  no actions recognised")
+    print(seq.describe())
     print(f"wrote {out}")
     return 0
 
