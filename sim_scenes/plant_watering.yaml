@@ -41,4 +41,6 @@ init:
   objects:
     plant: {position: [0.12, -0.15], randomise: {xy: 0.02}}
     watering_can: {position: [0.02, 0.17], yaw_deg: 0, randomise: {xy: 0.02, yaw_deg: 12}}
-    mug: {position: [-0.18, -0.12], yaw_deg: 0, randomise: {xy: 0.02, yaw_deg: 12}}
+    # The mug (the can's substitute) stands far enough from the base for the elbow, handle
+    # toward the robot.
+    mug: {position: [-0.10, -0.25], yaw_deg: -26, randomise: {xy: 0.02, yaw_deg: 12}}

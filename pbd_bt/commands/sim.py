@@ -1,0 +1,68 @@
+"""``pbd-bt evaluate-sim TREE --scene SCENE --seeds K``: success rate of a tree over randomised
+seeds in the simulator, with a Wilson confidence interval.
+
+(``pbd-bt run TREE --scene SCENE`` lives in :mod:`pbd_bt.commands.trees` and calls
+:func:`pbd_bt.sim.runner.run_tree_file`.) Nothing here imports the simulator until the handler
+runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "evaluate-sim", help="run a tree in the simulator over K seeds; success rate + 95%% Wilson CI",
+        description="Runs TREE in SCENE once per seed (seeds FIRST .. FIRST+K-1), each in a fresh "
+                    "world. Exit 0 if every run succeeded (or the rate reaches --min-rate), 1 otherwise, "
+                    "2 for bad input.")
+    p.add_argument("tree", metavar="TREE", help="tree file (.yaml or .xml)")
+    p.add_argument("--scene", required=True, metavar="SCENE", help="scene file (sim_scenes/*.yaml)")
+    p.add_argument("--seeds", type=int, default=50, metavar="K", help="number of seeds (default 50)")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S", help="first seed (default 0)")
+    p.add_argument("--remove", action="append", default=[], metavar="OBJECT",
+                   help="leave OBJECT out of the scene (repeatable), e.g. to test a substitute")
+    p.add_argument("--leaf-budget", type=float, default=60.0, metavar="S",
+                   help="simulated seconds each skill may take (default 60)")
+    p.add_argument("--min-rate", type=float, default=None, metavar="P",
+                   help="exit 0 when the success rate is at least P (default: all runs must succeed)")
+    p.add_argument("-o", "--output", metavar="JSON", help="write the evaluation (per seed) as JSON")
+    p.add_argument("--report-dir", metavar="DIR", help="also write every run's report into DIR")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_evaluate_sim)
+
+
+def cmd_evaluate_sim(args: argparse.Namespace) -> int:
+    from pbd_bt.errors import InputError
+
+    if args.seeds < 1:
+        raise InputError("--seeds must be >= 1")
+    if args.min_rate is not None and not 0.0 <= args.min_rate <= 1.0:
+        raise InputError("--min-rate must be in [0, 1]")
+    from pbd_bt.fileio import write_json_atomic
+    from pbd_bt.sim.runner import evaluate_seeds
+    from pbd_bt.sim.scene_spec import load_scene
+    from pbd_bt.trees import load_any
+
+    spec = load_any(args.tree)  # bad trees fail here, before any simulation
+    scene = load_scene(args.scene)
+    for name in args.remove:
+        if name not in scene.init:
+            raise InputError(f"--remove {name}: no such object in the scene "
+                             f"(objects: {', '.join(scene.object_names())})", path=args.scene)
+    ev = evaluate_seeds(spec, args.scene, range(args.first_seed, args.first_seed + args.seeds),
+                        progress=not args.no_progress, remove=args.remove, report_dir=args.report_dir,
+                        time_budget_per_leaf=args.leaf_budget)
+    print(ev.summary())
+    for run in ev.runs:
+        if not run["success"]:
+            print(f"  seed {run['seed']}: {run['status']} at {run['failed_leaf']}: "
+                  f"{run['reason']}: {run['message']}")
+    if args.output:
+        write_json_atomic(args.output, ev.to_json(), indent=1)
+        print(f"wrote {args.output}")
+    if args.min_rate is not None:
+        return 0 if ev.success_rate >= args.min_rate else 1
+    return 0 if ev.successes == ev.n else 1
