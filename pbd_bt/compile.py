@@ -25,8 +25,8 @@ from typing import Any, Mapping, Sequence
 
 from .actions import Action, ActionSequence
 from .errors import InputError
-from .trees import (Provenance, Retry, Sequence as Seq, SkillNode, SubtreeRef, Substitution, TreeSpec,
-                    iter_nodes)
+from .trees import (Provenance, Retry, Selector, Sequence as Seq, SkillNode, SubtreeRef, Substitution,
+                    TreeSpec, iter_nodes)
 
 #: recognised action -> skill name (user actions map to the skill of their own name)
 ACTION_SKILLS = {"pick": "grasp", "place": "place", "pour": "pour"}
@@ -100,7 +100,7 @@ def _complete(episodes: list[list[_Step]]) -> tuple[list[list[_Step]], list[str]
 def compile_actions(seq: ActionSequence, *, scene_objects: Mapping[str, str] | None = None,
                     ontology: Any = None, overrides: Mapping[str, str] | None = None,
                     registry: Any = None, name: str | None = None, retries: int = 3,
-                    scene: str | None = None) -> CompileResult:
+                    scene: str | None = None, recovery: bool = True) -> CompileResult:
     """Turn ``seq`` into a validated :class:`TreeSpec` (see the module docstring)."""
     from pbd_bt_skills.registry import default_registry
     registry = registry or default_registry()
@@ -175,8 +175,17 @@ def compile_actions(seq: ActionSequence, *, scene_objects: Mapping[str, str] | N
             substitutions=subs_for(params, raw), note=st.note,
             activity=activity_of.get(st.index) if st.index is not None else None)
         node_name = unique(_ident(skill, obj(st.object) or "", obj(st.target) or ""))
-        return Retry(name=unique(node_name + "_retry"), num_failures=retries,
-                     child=SkillNode(name=node_name, skill=skill, params=params, provenance=prov))
+        node = SkillNode(name=node_name, skill=skill, params=params, provenance=prov)
+        if recovery and skill != "grasp":
+            # recovery subtree: if the step fails (typically grasp_lost: the object slipped), pick
+            # the object up again and redo the step before the retry counts a failure
+            note = Provenance(note="recovery: grasp the object again, then redo the step")
+            again = Seq(name=unique(node_name + "_regrasp"), provenance=note, children=(
+                SkillNode(name=unique("regrasp_" + node_name), skill="grasp",
+                          params={"object": params["object"]}, provenance=note),
+                SkillNode(name=unique(node_name + "_again"), skill=skill, params=params, provenance=prov)))
+            node = Selector(name=unique(node_name + "_or_recover"), children=(node, again))
+        return Retry(name=unique(node_name + "_retry"), num_failures=retries, child=node)
 
     # -- activities become subtrees ------------------------------------------------------------
     subtrees: dict[str, Any] = {}

@@ -20,16 +20,26 @@ from pbd_bt.trees import SkillNode, SubtreeRef, build_tree, dumps_tree, iter_nod
 REPO = Path(__file__).resolve().parent.parent
 
 
+def _primary(node):
+    """Skill leaves in order, leaving out the recovery branches (re-grasp and redo)."""
+    from pbd_bt.trees import children_of
+    if isinstance(node, SkillNode):
+        return [node]
+    if node.provenance is not None and (node.provenance.note or "").startswith("recovery"):
+        return []
+    return [leaf for c in children_of(node) for leaf in _primary(c)]
+
+
 def leaves(spec):
-    out = [n for n in iter_nodes(spec.root) if isinstance(n, SkillNode)]
+    out = _primary(spec.root)
     for sub in spec.subtrees.values():
-        out += [n for n in iter_nodes(sub) if isinstance(n, SkillNode)]
+        out += _primary(sub)
     return out
 
 
 def test_tick_table_of_a_compiled_tree(ontology):
     demo, _ = make_demo(Script(pour=False))
-    spec = compile_actions(recognise(demo, ontology).sequence, name="t", retries=2).spec
+    spec = compile_actions(recognise(demo, ontology).sequence, name="t", retries=2, recovery=False).spec
     world = MockWorld(mock_objects(spec), ticks_per_job=2,
                       fail={"grasp_cup_1": {"reason": "grasp_lost", "times": 1}})
     tree = build_tree(spec)
@@ -48,6 +58,29 @@ def test_tick_table_of_a_compiled_tree(ontology):
         status = {n.name: n.status.value for n in tree.root.iterate()}
         assert [status[n] for n in order] == row, f"tick {k}: {status}"
     assert world.held_object("right") is None
+
+
+def test_tick_table_of_the_recovery_subtree(ontology):
+    """The object slips during place: the recovery branch grasps it again and places it."""
+    demo, _ = make_demo(Script(pour=False))
+    spec = compile_actions(recognise(demo, ontology).sequence, name="t", retries=2).spec
+    world = MockWorld(mock_objects(spec), ticks_per_job=2, fail={"place_cup_1": {"reason": "grasp_lost", "times": 1}})
+    tree = build_tree(spec)
+    tree.setup(world=world)
+    order = ["t_main", "grasp_cup_1", "place_cup_1_or_recover", "place_cup_1", "regrasp_place_cup_1", "place_cup_1_again"]
+    R, S, F, I = "RUNNING", "SUCCESS", "FAILURE", "INVALID"
+    expect = [
+        ([R, R, I, I, I, I], None),      # tick 1: grasping
+        ([R, S, R, R, I, I], "cup_1"),   # tick 2: grasped; place starts
+        ([R, S, R, F, R, I], None),      # tick 3: the cup slips (grasp_lost): the recovery branch grasps again
+        ([R, S, R, I, S, R], "cup_1"),   # tick 4: re-grasped, redo the place (the failed try is reset)
+        ([S, S, S, I, S, S], None),      # tick 5: placed: success without spending a retry
+    ]
+    for k, (row, held) in enumerate(expect, 1):
+        tree.tick()
+        status = {n.name: n.status.value for n in tree.root.iterate()}
+        assert [status[n] for n in order] == row, f"tick {k}: {status}"
+        assert world.held_object("right") == held, k
 
 
 def test_retry_exhausted_fails_with_typed_reason(ontology):

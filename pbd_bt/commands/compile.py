@@ -33,7 +33,7 @@ def cmd_compile(args) -> int:
         overrides = parse_overrides(args.substitute)
     name = args.name or Path(src).name.split(".")[0]
     res = compile_actions(seq, scene_objects=scene_objects, ontology=onto, overrides=overrides, name=name,
-                          retries=args.retries, scene=scene_name)
+                          retries=args.retries, scene=scene_name, recovery=not args.no_recovery)
     from ..trees import count_nodes, dumps_tree
     text = dumps_tree(res.spec)
     out = args.output or f"{res.spec.name}.tree.yaml"
@@ -63,6 +63,8 @@ def register(sub) -> None:
     p.add_argument("--xml", help="also write BT.CPP v4 XML (opens in Groot2)")
     p.add_argument("--name", help="tree name (default: the input's name)")
     p.add_argument("--retries", type=int, default=3, help="attempts per skill (retry decorator)")
+    p.add_argument("--no-recovery", action="store_true",
+                   help="no re-grasp recovery subtree around steps that need the object held")
     p.add_argument("--format", help="demonstration input format (autodetected)")
     p.add_argument("--params", help="recogniser parameters when compiling a demonstration")
     p.add_argument("--actions", action="append", help="extra action definitions when compiling a demonstration")
