@@ -53,6 +53,12 @@ fi
 . /etc/os-release
 codename=${VERSION_CODENAME:-}
 if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
+if [ -n "$SUDO" ] && ! command -v sudo >/dev/null 2>&1; then
+  echo "[setup_vulkan] warning: not root and no sudo; rendering/video will be unavailable" >&2
+  exit 0
+fi
+# Rendering is optional: a failed install warns and leaves physics-only runs working.
+trap 'echo "[setup_vulkan] warning: installing the Vulkan driver failed; rendering/video will be unavailable" >&2; exit 0' ERR
 
 if [ "$codename" = bookworm ]; then
   src=/etc/apt/sources.list.d/bookworm-backports.sources

@@ -97,6 +97,16 @@ def yaw_quat(yaw: float) -> np.ndarray:
     return quat_from_axis_angle([0, 0, 1], yaw)
 
 
+def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    """Rotate vector ``v`` by unit quaternion ``q`` [w, x, y, z] (v + 2 w (u x v) + 2 u x (u x v))."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
 @dataclass(frozen=True)
 class Pose:
     """A rigid transform: position p (3,), quaternion q [w, x, y, z] (4,)."""
@@ -119,10 +129,19 @@ class Pose:
         return T
 
     def __mul__(self, other: "Pose") -> "Pose":
-        return Pose.from_matrix(self.matrix() @ other.matrix())
+        # Quaternion algebra on plain floats: this runs for every collision check.
+        w1, x1, y1, z1 = self.q
+        w2, x2, y2, z2 = other.q
+        q = (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+             w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+        rx, ry, rz = _rotate(self.q, other.p)
+        return Pose((self.p[0] + rx, self.p[1] + ry, self.p[2] + rz), q)
 
     def inv(self) -> "Pose":
-        return Pose.from_matrix(np.linalg.inv(self.matrix()))
+        w, x, y, z = self.q
+        qi = (w, -x, -y, -z)
+        rx, ry, rz = _rotate(qi, self.p)
+        return Pose((-rx, -ry, -rz), qi)
 
     def apply(self, pts: np.ndarray) -> np.ndarray:
         """Transform points (N, 3) or (3,)."""

@@ -124,6 +124,12 @@ class MotionPlanner:
         self._att = None
         self._att_in_tcp = Pose()
         self._cobj: dict[str, object] = {}
+        self._geoms: dict[str, tuple[ObjectGeometry, Pose]] = {}
+        self._scene_cache: dict[frozenset, object] = {}
+        self._installed: set[str] = set()
+        self._installed_key: tuple | None = None
+        self._aabb: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._att_corners = np.zeros((8, 3))
         self._req = self._fcl.CollisionRequest()
         self.rrt_calls = 0
         #: A configuration known to be free (the robot's rest pose), used as a via point.
@@ -137,22 +143,82 @@ class MotionPlanner:
                                   np.array([1.0, 0.0, 0.0, 0.0]))
         self.world.set_normal_object("table", obj)
         self._cobj["table"] = obj
+        self._aabb["table"] = (np.array([center[0] - size[0] / 2, center[1] - size[1] / 2, -thickness - 0.01]),
+                               np.array([center[0] + size[0] / 2, center[1] + size[1] / 2, 0.01]))
 
     def set_object(self, name: str, geom: ObjectGeometry, pose: Pose) -> None:
-        """Add or move object ``name`` in the collision world."""
+        """Add or move object ``name`` in the collision world.
+
+        For the arm, mplib sees all objects as one merged BVH (``scene``; FCL's BVH traversal is
+        then the broad phase, instead of every link against every object); an object that is
+        ignored or may touch the fingers is left out of it (and added alone, for ``touch``).
+        The held object is checked against each object's own BVH (with an AABB cull).
+        """
         if name not in self._bvh:
             self._bvh[name] = geometry_bvh(geom, inflate=0.004)
         obj = self._fcl.CollisionObject(self._bvh[name], np.asarray(pose.p, dtype=float),
                                         np.asarray(pose.q, dtype=float))
-        self.world.set_normal_object(name, obj)
         self._objects.add(name)
         self._cobj[name] = obj
+        self._geoms[name] = (geom, pose)
+        self._invalidate()
+        lo, hi = geom.local_aabb()
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        w = pose.apply(corners)
+        self._aabb[name] = (w.min(axis=0) - 0.01, w.max(axis=0) + 0.01)
 
     def remove_object(self, name: str) -> None:
         if name in self._objects:
-            self.world.remove_normal_object(name)
             self._objects.discard(name)
             self._cobj.pop(name, None)
+            self._aabb.pop(name, None)
+            self._geoms.pop(name, None)
+            self._invalidate()
+
+    def _invalidate(self) -> None:
+        self._scene_cache.clear()
+        for n in list(self._installed):
+            self.world.remove_normal_object(n)
+        self._installed.clear()
+        self._installed_key = None
+
+    def _merged(self, names: frozenset) -> object:
+        """One CollisionObject (world frame) with the BVH of all parts of ``names``."""
+        fcl = self._fcl
+        m = fcl.BVHModel()
+        m.beginModel()
+        for n in sorted(names):
+            geom, pose = self._geoms[n]
+            for part in geom.parts:
+                v, f = _part_mesh(part, 0.004)
+                v = pose.apply(v)
+                m.addSubModel([np.asarray(x, dtype=float) for x in v], [fcl.Triangle(*t) for t in f])
+        m.endModel()
+        return fcl.CollisionObject(m, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+
+    def _install(self, excluded: set, touch: set) -> None:
+        """Put into mplib's world: ``scene`` (every object not excluded nor touchable) and each
+        touchable object alone."""
+        key = (frozenset(excluded | touch), frozenset(touch))
+        if key == self._installed_key:
+            return
+        want: dict[str, object] = {}
+        inside = frozenset(n for n in self._geoms if n not in excluded and n not in touch)
+        if inside:
+            if inside not in self._scene_cache:
+                self._scene_cache[inside] = self._merged(inside)
+            want["scene"] = self._scene_cache[inside]
+        for t in touch:
+            if t in self._cobj and t not in excluded:
+                want[t] = self._cobj[t]
+        for n in list(self._installed):
+            if n not in want:
+                self.world.remove_normal_object(n)
+                self._installed.discard(n)
+        for n, obj in want.items():
+            self.world.set_normal_object(n, obj)
+            self._installed.add(n)
+        self._installed_key = key
 
     def attach(self, name: str, geom: ObjectGeometry, obj_in_tcp: Pose) -> None:
         """Carry ``name``: its parts become the attached tool, fixed at ``obj_in_tcp``."""
@@ -162,6 +228,9 @@ class MotionPlanner:
         m = geometry_bvh(geom, inflate=0.002)
         self._att = self._fcl.CollisionObject(m, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._att_in_tcp = obj_in_tcp
+        lo, hi = geom.local_aabb()
+        self._att_corners = np.array([[x, y, z] for x in (lo[0] - 0.01, hi[0] + 0.01)
+                                      for y in (lo[1] - 0.01, hi[1] + 0.01) for z in (lo[2] - 0.01, hi[2] + 0.01)])
         self.attached = name
 
     def detach(self) -> None:
@@ -173,8 +242,9 @@ class MotionPlanner:
         """TCP pose (world) for arm joints ``q`` (7,) (fingers open)."""
         full = self._full(q)
         self.pin.compute_forward_kinematics(full)
-        pq = np.asarray(self.pin.get_link_pose(self.tcp_index), dtype=float)
-        return self.base_pose * Pose.from_pq(pq[:3], pq[3:])
+        pq = self.pin.get_link_pose(self.tcp_index)
+        return self.base_pose * Pose((float(pq[0]), float(pq[1]), float(pq[2])),
+                                     (float(pq[3]), float(pq[4]), float(pq[5]), float(pq[6])))
 
     def _canonical_seeds(self, goal_in_base: np.ndarray) -> list[np.ndarray]:
         """IK starts in the "elbow up, wrist centred" family the Panda is happiest in: the rest
@@ -213,15 +283,17 @@ class MotionPlanner:
 
     def collisions(self, q: np.ndarray, *, attached: bool = True, ignore: Iterable[str] = (),
                    touch: Iterable[str] = ()) -> list[str]:
-        """Names of what collides at ``q`` (7,): objects, ``table``, ``self``; a collision of the
-        held object is reported as ``held:<name>``. Objects in ``touch`` may touch the fingers
-        (not the palm or the arm): the object being grasped."""
+        """What collides at ``q`` (7,): ``scene`` (the arm hits an object), ``table``, ``self``,
+        a touchable object's name (hit by the palm or the arm), or ``held:<name>`` (the held
+        object hits ``name``). Objects in ``ignore`` are left out; objects in ``touch`` may
+        touch the fingers only (the object being grasped)."""
         q7 = np.asarray(q, dtype=float)[:7]
         self.world.set_use_attach(False)
         self.world.set_use_point_cloud(False)
-        self.world.set_qpos_all(q7)
         ign = set(ignore)
         tch = set(touch)
+        self._install({n for n in ign if n in self._geoms}, {n for n in tch if n in self._geoms})
+        self.world.set_qpos_all(q7)
         out = []
         for c in self.world.collide_full():
             names = {c.object_name1, c.object_name2}
@@ -236,9 +308,15 @@ class MotionPlanner:
         if attached and self._att is not None:
             T = self.fk(q7) * self._att_in_tcp
             self._att.set_transformation(T.pq())
+            # Broad phase: world AABB of the held object against each object's (cached) AABB.
+            c = T.apply(self._att_corners)
+            lo, hi = c.min(axis=0), c.max(axis=0)
             fcl = self._fcl
             for name, obj in self._cobj.items():
                 if name in ign or ("held:" + name) in ign:
+                    continue
+                blo, bhi = self._aabb[name]
+                if np.any(lo > bhi) or np.any(hi < blo):
                     continue
                 if fcl.collide(self._att, obj, self._req).is_collision():
                     out.append("held:" + name)

@@ -49,8 +49,9 @@ SETTLE_MAX_S = 0.5
 PRE_GRASP = 0.08  # m, stand-off before the final approach
 LIFT = 0.10  # m, lift after grasping
 RETREAT = 0.08  # m
-#: Largest tilt (rad) of a carried object on a joint-space carrying path.
-CARRY_MAX_TILT = math.radians(15.0)
+#: Largest tilt (rad) of a carried object on a joint-space carrying path (the containers are
+#: filled below half: water reaches the rim only past ~45 deg).
+CARRY_MAX_TILT = math.radians(25.0)
 
 
 class _Fail(Exception):
@@ -477,7 +478,11 @@ class _SimJob:
                 if t >= tp.duration - 1e-9:
                     q = env.qpos()[:7]
                     qd = env.qvel()[:7]
-                    if (np.max(np.abs(q - q_end)) < SETTLE_Q and np.max(np.abs(qd)) < SETTLE_QD) \
+                    err = float(np.max(np.abs(q - q_end)))
+                    # Arrived: within SETTLE_Q and still, or within 1 mrad (a held container of
+                    # particles can keep the arm trembling at ~0.05 rad/s, 0.5 mrad amplitude).
+                    vel = float(np.max(np.abs(qd)))
+                    if (err < SETTLE_Q and vel < SETTLE_QD) or (err < 1e-3 and vel < 3 * SETTLE_QD) \
                             or t >= tp.duration + SETTLE_MAX_S:
                         break
         finally:
@@ -566,11 +571,11 @@ class _SimJob:
         return True
 
     def _carry_plan(self, q0: np.ndarray, start: Pose, goal: Pose, *, ignore: Iterable[str] = (),
-                    q_goal: np.ndarray | None = None) -> tuple[list[np.ndarray] | None, list[str]]:
+                    q_goal: np.ndarray | None = None, thorough: bool = True) -> tuple[list[np.ndarray] | None, list[str]]:
         """Upright carrying paths to TCP ``goal`` (see :meth:`_carry_segments`); with ``q_goal``
         they must end in that joint configuration (a reconfiguration at the goal pose is added
         when the arm arrives in another one, if the object stays upright)."""
-        segs, reasons = self._carry_plan_any(q0, start, goal, ignore=ignore, q_goal=q_goal)
+        segs, reasons = self._carry_plan_any(q0, start, goal, ignore=ignore, q_goal=q_goal, thorough=thorough)
         if segs is None or q_goal is None:
             return segs, reasons
         end = segs[-1][-1]
@@ -587,7 +592,8 @@ class _SimJob:
         return None, reasons + ["cannot reach the pouring configuration upright"]
 
     def _carry_plan_any(self, q0: np.ndarray, start: Pose, goal: Pose, *, ignore: Iterable[str] = (),
-                        q_goal: np.ndarray | None = None) -> tuple[list[np.ndarray] | None, list[str]]:
+                        q_goal: np.ndarray | None = None,
+                        thorough: bool = True) -> tuple[list[np.ndarray] | None, list[str]]:
         w = self.world
         ign = tuple(ignore)
         direct, why = self._timed_plan(w.planner.cartesian_path, q0, _line_slerp(start, goal),
@@ -629,6 +635,13 @@ class _SimJob:
                 reasons.append(f"goal {why}")
                 return None, reasons
         res = self._timed_plan(w.planner.plan, q0, q_goal, ignore=ign, allow_rrt=False)
+        if thorough and (res.status != "ok" or res.path is None or not self._timed_plan(self._tilt_ok, res.path)):
+            # The seeded RRT-Connect, shortcut: its few straight joint segments may keep the
+            # object upright enough where the detours above do not.
+            path = self._timed_plan(w.planner.rrt_connect, q0, q_goal, ignore=ign, max_iter=600)
+            if path is not None:
+                from .planner import PlanResult
+                res = PlanResult("ok", path, "rrt")
         if res.status == "ok" and res.path is not None:
             if self._timed_plan(self._tilt_ok, res.path):
                 return [np.array([a, b]) for a, b in zip(res.path[:-1], res.path[1:])], reasons
@@ -810,11 +823,12 @@ class GraspJob(_SimJob):
         n_ik = 0
         pl = w.planner
         best = math.inf
+        n_ok = 0
         for i, cand in enumerate(cands[:36]):
             if chosen is not None and (cand.cost > best or i >= 12):
                 break
             pre = _offset(cand.tcp, -cand.approach * stand_off)
-            q_grasp, why = self._timed_plan(pl.ik, cand.tcp, q0, touch=(name,), restarts=16,
+            q_grasp, why = self._timed_plan(pl.ik, cand.tcp, q0, touch=(name,), restarts=10,
                                             prefer_room=obj.spec.contents is not None)
             if q_grasp is None:
                 continue
@@ -843,6 +857,7 @@ class GraspJob(_SimJob):
                 print("grasp candidate", cand.kind, np.round(cand.approach, 2), np.round(cand.tcp.p, 3),
                       "cost", round(cand.cost, 3), "room", round(room, 3), "score", round(score, 3),
                       "q", np.round(app[-1], 2))
+            n_ok += 1
             if score < best:
                 best = score
                 chosen = (cand, q_pre, app)
@@ -1031,7 +1046,9 @@ class PlaceJob(_SimJob):
         found = None
         why = "unreachable"
         n_ik = 0
-        for yaw in yaws:
+        for yaw, thorough in [(y, False) for y in yaws] + [(y, True) for y in yaws[:3]]:
+            if found is not None:
+                break
             goal_obj = Pose.from_pq([xy[0], xy[1], z_surface + 0.003], yaw_quat(yaw))
             tcp_goal = goal_obj * g_in_tcp.inv()
             tcp_pre = _offset(tcp_goal, [0, 0, above])
@@ -1042,7 +1059,7 @@ class PlaceJob(_SimJob):
             if q_pre is None:
                 continue
             n_ik += 1
-            segs, reasons = self._carry_plan(self._q(), self.env.tcp_pose(), tcp_pre)
+            segs, reasons = self._carry_plan(self._q(), self.env.tcp_pose(), tcp_pre, thorough=thorough)
             if segs is None:
                 why = "no upright carrying path"
                 continue
@@ -1217,7 +1234,20 @@ class PourJob(_SimJob):
         chosen = None
         n_ik = 0
         stats = {"no_ik": 0, "no_carry": 0, "no_tilt": 0}
-        for _, th, geo in cands:
+        # Quick pass over every candidate (no RRT in the carrying plans), then a thorough one
+        # over the best few whose tilt was feasible.
+        tilt_ok: list[tuple[float, Any]] = []
+        for _, th, geo in cands + [(None, None, None)]:
+            if geo is None:
+                if chosen is not None or not tilt_ok:
+                    break
+                for th2, geo2, tp2 in tilt_ok[:4]:
+                    segs, _ = self._carry_plan(q_now, tcp_now, tp2[0], q_goal=tp2[1][0], thorough=True)
+                    if segs is not None:
+                        chosen = (geo2, segs, tp2[1][1:])
+                        tilt = th2
+                        break
+                break
             tcp_poses = [p * g_in_tcp.inv() for p in geo.poses]
             q_up, why = self._timed_plan(pl.ik, tcp_poses[0], q_now, restarts=6)
             if q_up is None:
@@ -1229,13 +1259,19 @@ class PourJob(_SimJob):
             # limits usually bind at the end of the tilt), which fixes the upright configuration.
             tilt_path = None
             why_fwd = why = ""
-            ups, _ = self._timed_plan(pl.ik, tcp_poses[0], q_up, restarts=10, return_all=True)
-            for qu in [q_up] + list(ups or [])[:3]:
-                path, why = self._timed_plan(pl.cartesian_path, qu, tcp_poses[1:], max_jump=0.35)
-                why_fwd = why
-                if path is not None:
-                    tilt_path = np.vstack([qu, path])
-                    break
+            path, why = self._timed_plan(pl.cartesian_path, q_up, tcp_poses[1:], max_jump=0.35)
+            if path is not None:
+                tilt_path = np.vstack([q_up, path])
+            else:
+                ups, _ = self._timed_plan(pl.ik, tcp_poses[0], q_up, restarts=10, return_all=True)
+                for qu in list(ups or [])[:3]:
+                    if np.max(np.abs(qu - q_up)) < 0.05:
+                        continue
+                    path, why = self._timed_plan(pl.cartesian_path, qu, tcp_poses[1:], max_jump=0.35)
+                    if path is not None:
+                        tilt_path = np.vstack([qu, path])
+                        break
+            why_fwd = why
             if tilt_path is None:
                 ends, _ = self._timed_plan(pl.ik, tcp_poses[-1], q_up, restarts=12, prefer_room=True,
                                            return_all=True)
@@ -1250,9 +1286,10 @@ class PourJob(_SimJob):
                     print("pour candidate: tilt failed", why_fwd, why, np.round(geo.direction, 2),
                           round(math.degrees(th)))
                 continue
-            segs, _ = self._carry_plan(q_now, tcp_now, tcp_poses[0], q_goal=tilt_path[0])
+            segs, _ = self._carry_plan(q_now, tcp_now, tcp_poses[0], q_goal=tilt_path[0], thorough=False)
             if segs is None:
                 stats["no_carry"] += 1
+                tilt_ok.append((th, geo, (tcp_poses[0], tilt_path)))
                 continue
             chosen = (geo, segs, tilt_path[1:])
             tilt = th
