@@ -8,7 +8,7 @@ import sys
 
 
 def test_demo_fast_end_to_end(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "demo", "--fast", "--quiet", "--seed", "1",
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "demo", "--fast", "--quiet",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     s = json.loads((tmp_path / "summary.json").read_text())
