@@ -31,6 +31,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("-o", "--output", metavar="JSON", help="write the evaluation (per seed) as JSON")
     p.add_argument("--report-dir", metavar="DIR", help="also write every run's report into DIR")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--inject", choices=["slip", "push", "drop"],
+                   help="one fault per run (object slips mid-carry, pushed before the grasp, detection "
+                        "dropped); prints the recovery rate through the tree's retries and recovery subtrees")
     p.set_defaults(func=cmd_evaluate_sim)
 
 
@@ -54,8 +57,15 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
                              f"(objects: {', '.join(scene.object_names())})", path=args.scene)
     ev = evaluate_seeds(spec, args.scene, range(args.first_seed, args.first_seed + args.seeds),
                         progress=not args.no_progress, remove=args.remove, report_dir=args.report_dir,
-                        time_budget_per_leaf=args.leaf_budget)
+                        time_budget_per_leaf=args.leaf_budget, inject=args.inject)
     print(ev.summary())
+    if args.inject:
+        hit = [r for r in ev.runs if (r.get("fault") or {}).get("injected")]
+        rec = sum(1 for r in hit if r["success"])
+        from pbd_bt.sim.runner import wilson_interval
+        lo, hi = wilson_interval(rec, len(hit))
+        print(f"fault {args.inject}: injected in {len(hit)}/{len(ev.runs)} runs; recovered {rec}/{len(hit)}"
+              f" ({(rec / len(hit) if hit else 0):.0%}, 95% Wilson CI {lo:.0%}-{hi:.0%})")
     for run in ev.runs:
         if not run["success"]:
             print(f"  seed {run['seed']}: {run['status']} at {run['failed_leaf']}: "

@@ -196,7 +196,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
                     time_budget_per_leaf: float = 60.0, *, max_ticks: int = 20000,
                     max_sim_time: float | None = None, source: str | None = None,
                     world_kwargs: Mapping[str, Any] | None = None,
-                    remove: Iterable[str] = ()) -> ExecutionReport:
+                    remove: Iterable[str] = (), inject: str | None = None) -> ExecutionReport:
     """Execute ``tree`` in the scene ``scene_path`` with ``seed``; return an :class:`ExecutionReport`.
 
     ``tree``: a ``py_trees`` root behaviour or ``BehaviourTree``; a callback ``f(world)``
@@ -205,6 +205,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     ``time_budget_per_leaf`` simulated seconds (and twice that, at least 120 s, of wall-clock
     time) before it fails with TIMEOUT; the whole run stops after ``max_sim_time`` simulated s
     (default: 4 budgets, at least 300 s). ``remove``: objects to drop from the scene.
+    ``inject``: one fault per run (:mod:`pbd_bt.sim.faults`: slip, push, drop).
     """
     import py_trees
 
@@ -223,6 +224,10 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     kwargs.setdefault("job_budget_s", float(time_budget_per_leaf))
     kwargs.setdefault("job_wall_budget_s", max(120.0, 2.0 * float(time_budget_per_leaf)))
     world = SimWorld(scene_path, seed, video=video, remove=remove, **kwargs)
+    fault_log = None
+    if inject:
+        from .faults import install_faults
+        fault_log = install_faults(world, inject, seed)
     build_wall = time.perf_counter() - t0
     try:
         if spec is not None:
@@ -282,7 +287,8 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
         physics_real_time_factor=sim_t / world.physics_wall_s if world.physics_wall_s > 0 else 0.0,
         transit_executed_s=round(world.transit_executed_s, 6), transit_optimum_s=round(world.transit_optimum_s, 6),
         duration_ratio=round(ratio, 6) if ratio is not None else None, limits=world.limits.to_dict(),
-        world_state=world.state(), source=source, video=str(video) if video else None)
+        world_state=dict(world.state(), **({"fault": fault_log.to_json()} if fault_log else {})),
+        source=source, video=str(video) if video else None)
 
 
 def run_tree_file(tree_path: str | Path, scene_path: str | Path, seed: int = 0,
@@ -379,7 +385,8 @@ def evaluate_seeds(tree: Any, scene_path: str | Path, seeds: Iterable[int], *, p
                      "message": (fail_leaf or {}).get("message"),
                      "sim_time_s": rep.sim_time_s, "wall_time_s": rep.wall_time_s,
                      "real_time_factor": rep.real_time_factor, "duration_ratio": rep.duration_ratio,
-                     "particles_transferred": rep.particles_transferred})
+                     "particles_transferred": rep.particles_transferred,
+                     "fault": rep.world_state.get("fault")})
         successes += int(rep.success)
         if report_dir is not None:
             rep.write(Path(report_dir) / f"seed{s:04d}.report.json")
