@@ -193,18 +193,23 @@ def _prf(c: dict[str, int]) -> dict[str, float]:
 
 
 def match_actions(pred: Sequence[Action], truth: Sequence[TruthAction],
-                  resolve: Callable[[str], str | None] | None = None, source: str = "") -> list[Match]:
-    """One-to-one matching by maximum frame overlap among compatible pairs."""
+                  resolve: Callable[[str], str | None] | None = None, source: str = "",
+                  kin: Callable[[str, str], bool] | None = None) -> list[Match]:
+    """One-to-one matching by maximum frame overlap among compatible pairs.
+
+    ``kin(class_a, class_b)`` decides whether a descriptive truth name ("mug") and a detector's
+    class ("cup") name the same kind of object; default: the same ontology class.
+    """
     def compatible(a: Action, t: TruthAction) -> bool:
         if a.action != t.action:
             return False
         if t.hand not in ("unknown", a.hand) and a.hand != "unknown":
             return False
         if t.object is not None and object_key(a.object, resolve) != object_key(t.object, resolve):
-            if t.object and not (resolve and _class_only_match(a.object, t.object, resolve)):
+            if t.object and not (resolve and _class_only_match(a.object, t.object, resolve, kin)):
                 return False
         if a.target and t.target and object_key(a.target, resolve) != object_key(t.target, resolve):
-            if not (resolve and _class_only_match(a.target, t.target, resolve)):
+            if not (resolve and _class_only_match(a.target, t.target, resolve, kin)):
                 return False
         return min(a.end_frame, t.end_frame) >= max(a.start_frame, t.start_frame)
 
@@ -228,24 +233,37 @@ def match_actions(pred: Sequence[Action], truth: Sequence[TruthAction],
     return out
 
 
-def _class_only_match(a: str, t: str, resolve: Callable[[str], str | None]) -> bool:
+def _class_only_match(a: str, t: str, resolve: Callable[[str], str | None],
+                      kin: Callable[[str, str], bool] | None = None) -> bool:
     """Descriptive truth names ('salt shaker') carry no instance number: compare classes only."""
     if _NUM.match(t):
         return False
     ca = resolve(a) or resolve(_NUM.match(a).group(1) if _NUM.match(a) else a)
-    return ca is not None and ca == resolve(t)
+    ct = resolve(t)
+    if ca is None or ct is None:
+        return False
+    return ca == ct or (kin is not None and kin(ca, ct))
+
+
+def ontology_kin(onto: Any) -> Callable[[str, str], bool]:
+    """Same kind of object: one class is the other's ancestor, or both have the same parent
+    (a COCO 'cup' for a labelled 'mug': both drinking vessels)."""
+    def kin(a: str, b: str) -> bool:
+        anc_a, anc_b = onto.ancestors(a), onto.ancestors(b)
+        return a in anc_b or b in anc_a or (bool(anc_a) and bool(anc_b) and anc_a[0] == anc_b[0])
+    return kin
 
 
 def evaluate(pairs: Iterable[tuple[ActionSequence, Sequence[TruthAction], str]],
              resolve: Callable[[str], str | None] | None = None,
-             actions: Iterable[str] | None = None) -> EvalResult:
+             actions: Iterable[str] | None = None, kin: Callable[[str, str], bool] | None = None) -> EvalResult:
     """Evaluate (prediction, truth, name) pairs; ``actions`` restricts to those action names."""
     res = EvalResult()
     keep = set(actions) if actions else None
     for seq, truth, name in pairs:
         p = [a for a in seq.actions if keep is None or a.action in keep]
         t = [a for a in truth if keep is None or a.action in keep]
-        res.matches += match_actions(p, t, resolve, name)
+        res.matches += match_actions(p, t, resolve, name, kin)
     return res
 
 

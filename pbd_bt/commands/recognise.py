@@ -81,7 +81,8 @@ def cmd_evaluate(args) -> int:
     for p, t in zip(preds, truths):
         seq = load_actions(p)
         pairs.append((seq, load_truth(t, seq.fps), p.name))
-    res = evaluate(pairs, onto.resolve, args.only)
+    from ..evaluate import ontology_kin
+    res = evaluate(pairs, onto.resolve, args.only, kin=ontology_kin(onto))
     if args.json:
         data = res.to_json(onto.resolve)
         if args.json == "-":
