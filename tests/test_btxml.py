@@ -133,7 +133,8 @@ def test_py_trees_own_xml_parser_accepts_and_runs_the_export(path, tmp_path):
             break
     assert tree.root.status == S.SUCCESS
     leaves = [n for n in parsed.iterate() if isinstance(n, Skill)]
-    assert leaves and all(leaf.attempts[-1].status == "success" for leaf in leaves)
+    ran = [leaf for leaf in leaves if leaf.attempts]  # recovery branches may never run
+    assert ran and all(leaf.attempts[-1].status == "success" for leaf in ran)
 
 
 def everything() -> TreeSpec:

@@ -119,7 +119,9 @@ def test_every_tree_file_validates_round_trips_and_runs(path):
     assert loads_tree(dumps_tree(spec)) == spec
     report, world = run_mock(spec)
     assert report.status == "success", report.summary()
-    assert all(leaf["status"] == "success" for leaf in report.leaves)
+    # recovery branches (selectors) stay not_run when the first branch succeeds
+    assert all(leaf["status"] in ("success", "not_run") for leaf in report.leaves)
+    assert any(leaf["status"] == "success" for leaf in report.leaves)
     assert all(h is None for h in world.held.values())  # everything was put back
     header = text.splitlines()[:2]
     assert header[1] == "# objects: " + ", ".join(spec.objects)
