@@ -17,18 +17,19 @@ from conftest import REPO, SHARED, require_shared
 from pbd_bt.demo import load_demo
 from pbd_bt.errors import InputError
 
-cv2 = pytest.importorskip("cv2", reason="perception extra (opencv) not installed")
+import cv2  # a required dependency of the test suite: missing is a failure, not a skip
 YOLOX = SHARED / "models" / "yolox_nano_coco_416.onnx"
 
 
 def skimage_data():
-    return pytest.importorskip("skimage.data", reason="scikit-image (test dependency) not installed")
+    import skimage.data
+    return skimage.data
 
 
 # -- mediapipe --------------------------------------------------------------------------------
 
 def test_pose_finds_both_wrists_on_astronaut():
-    pytest.importorskip("mediapipe", reason="perception extra (mediapipe) not installed")
+    import mediapipe  # noqa: F401  (required)
     from pbd_bt.observe.backends.mediapipe_backend import MediaPipePose, blazepose_to_coco18
     img = cv2.cvtColor(skimage_data().astronaut(), cv2.COLOR_RGB2BGR)
     H, W = img.shape[:2]
@@ -48,7 +49,7 @@ def test_pose_finds_both_wrists_on_astronaut():
 
 
 def test_pose_refuses_models_that_would_download():
-    pytest.importorskip("mediapipe", reason="perception extra (mediapipe) not installed")
+    import mediapipe  # noqa: F401  (required)
     from pbd_bt.observe.backends.mediapipe_backend import MediaPipePose
     with pytest.raises(ValueError, match="bundled"):
         MediaPipePose(model_complexity=0)
@@ -57,7 +58,7 @@ def test_pose_refuses_models_that_would_download():
 # -- ONNX detectors ---------------------------------------------------------------------------
 
 def test_yolox_finds_the_cup_in_coffee():
-    pytest.importorskip("onnxruntime", reason="perception extra (onnxruntime) not installed")
+    import onnxruntime  # noqa: F401  (required)
     from pbd_bt.observe.backends.onnx_detector import OnnxDetector
     from pbd_bt.observe.tracker import iou_matrix
     model = require_shared(YOLOX)
@@ -78,7 +79,7 @@ def test_yolox_finds_the_cup_in_coffee():
 def _const_model(out: np.ndarray, path: Path, shape=(1, 3, 64, 64)) -> Path:
     """A tiny ONNX "detector" whose output is the constant ``out`` (plus 0 x the input's mean, so
     the graph really consumes its image input), built with the ``onnx`` helpers."""
-    onnx = pytest.importorskip("onnx", reason="the onnx package (test dependency) builds the tiny models")
+    import onnx  # builds the tiny test models
     from onnx import TensorProto, helper, numpy_helper
     const = numpy_helper.from_array(np.asarray(out, np.float32), "const")
     zero = numpy_helper.from_array(np.zeros((), np.float32), "zero")
@@ -98,7 +99,7 @@ def _const_model(out: np.ndarray, path: Path, shape=(1, 3, 64, 64)) -> Path:
 
 @pytest.fixture(scope="module")
 def tiny_models(tmp_path_factory):
-    pytest.importorskip("onnxruntime", reason="perception extra (onnxruntime) not installed")
+    import onnxruntime  # noqa: F401  (required)
     d = tmp_path_factory.mktemp("onnx")
     cells = 8 * 8 + 4 * 4 + 2 * 2  # 64x64 input, strides 8/16/32
     # YOLOv8 layout [1, 4+C, cells]: one box cx=32, cy=32, w=20, h=10 (input px), class 1, score 0.9
@@ -163,7 +164,7 @@ def test_unexpected_output_shape_is_a_clear_error(tiny_models):
 
 
 def test_not_an_onnx_file(tmp_path):
-    pytest.importorskip("onnxruntime")
+    import onnxruntime  # noqa: F401  (required)
     from pbd_bt.observe.backends.onnx_detector import OnnxDetector
     p = tmp_path / "junk.onnx"
     p.write_bytes(b"not a model")
@@ -228,7 +229,7 @@ def test_colour_detector_on_synthetic_image(tmp_path):
     ("objects: [\n", "invalid YAML"),
 ])
 def test_colour_config_errors(tmp_path, text, match):
-    pytest.importorskip("yaml")
+    import yaml  # noqa: F401  (required)
     from pbd_bt.observe.backends.colour import load_colour_config
     p = tmp_path / "c.yaml"
     p.write_text(text)
@@ -255,7 +256,7 @@ def write_video(path: Path, n=30, size=(320, 240), glove=True, fourcc="MJPG"):
 
 
 def test_observe_end_to_end_with_colour_backends(tmp_path):
-    pytest.importorskip("yaml")
+    import yaml  # noqa: F401  (required)
     from pbd_bt.cli import main
     video = write_video(tmp_path / "scene.avi")
     cfg = colour_cfg(tmp_path)
@@ -300,7 +301,7 @@ def test_observe_image_folder_and_max_frames(tmp_path):
 
 
 def test_video_without_a_person_is_a_clear_error(tmp_path):
-    pytest.importorskip("mediapipe", reason="perception extra (mediapipe) not installed")
+    import mediapipe  # noqa: F401  (required)
     from pbd_bt.cli import main
     video = write_video(tmp_path / "empty_scene.mp4", n=10, glove=False, fourcc="mp4v")
     out = tmp_path / "o.demo.json"
@@ -351,7 +352,7 @@ def test_cli_bad_video_writes_nothing(tmp_path):
 
 
 def test_missing_default_model_says_how_to_fetch(tmp_path, monkeypatch):
-    pytest.importorskip("onnxruntime")
+    import onnxruntime  # noqa: F401  (required)
     from pbd_bt.observe.backends import make_detector
     from pbd_bt.observe.backends.models import ModelFetchError
     monkeypatch.setenv("PBD_BT_CACHE", str(tmp_path))
@@ -451,7 +452,7 @@ def test_pose_wrists_only_add_hands_the_hand_model_missed():
 
 
 def test_backend_specs():
-    pytest.importorskip("onnxruntime", reason="perception extra (onnxruntime) not installed")
+    import onnxruntime  # noqa: F401  (required)
     from pbd_bt.observe.backends import make_detector, make_hands
     assert make_detector("none") is None and make_hands("none") is None
     with pytest.raises(InputError, match="unknown detector"):
