@@ -60,6 +60,8 @@ def test_script_checked_against_the_scene():
     assert e.line == 2 and "left hand" in str(e)
     e = _error("- {action: pick, object: mug}\n- {action: place, object: mug, at: [2.0, 0.0]}\n", PLANT)
     assert e.line == 2 and "off the table" in str(e)
+    e = _error("- {action: pick, object: mug}\n- {action: place, object: mug, at: [0.12, -0.12]}\n", PLANT)
+    assert e.line == 2 and "may land on plant" in str(e)
 
 
 @pytest.mark.parametrize("script,scene", [("watering_plant.script.yaml", PLANT), ("prepare_meal.script.yaml", KITCHEN)])
@@ -90,6 +92,15 @@ def test_bundled_scripts_are_valid_and_plan(script, scene):
     for lb in plan.labels:
         uv = view.project(np.asarray(plan.hands[lb.hand].pose(lb.t_end).p))[0]
         assert 0 <= uv[0] <= cam.width and 0 <= uv[1] <= cam.height
+    # each hand's path is one continuous timeline; when the other hand takes over, it sets off
+    # while the first is still on its way back (both in view: a tracker cannot swap them)
+    for path in plan.hands.values():
+        assert all(abs(a.t1 - b.t0) < 1e-9 for a, b in zip(path.segments, path.segments[1:]))
+    for a, b in zip(plan.labels, plan.labels[1:]):
+        if a.action == "place" and b.hand != a.hand:
+            reach_start = max(sg.t0 for sg in plan.hands[b.hand].segments if sg.t0 <= b.t_start and sg.what.startswith("reach"))
+            away = plan.hands[a.hand].pose(reach_start + 0.2).p
+            assert not hidden_by_table(view, spec, np.asarray(away)[None])
     # while pouring the object is seen above its target (the recogniser's C12)
     for lb in plan.labels:
         if lb.action == "pour":

@@ -28,7 +28,7 @@ Script file (``*.script.yaml``), either a bare list of steps or a mapping::
       - {action: pick, object: watering_can, hand: right}
       - {action: pour, object: watering_can, target: plant, tilt_deg: 90, duration_s: 2}
       - {action: place, object: watering_can}              # back where it was
-      - {action: place, object: mug, at: [0.1, -0.3]}      # or at [x, y] on the table (m)
+      - {action: place, object: mug, at: [-0.1, -0.3]}     # or at [x, y] on the table (m)
       - {action: wait, duration_s: 0.5}
 
 Step keys: ``action`` (pick | pour | place | wait), ``object``, ``hand`` (left | right; pick
@@ -272,6 +272,15 @@ def check_script(script: DemoScript, spec) -> DemoScript:
                     if not (x0 <= x <= x1 and y0 <= y <= y1):
                         raise _err(p, f"place {s.object} at [{x:g}, {y:g}] is off the table", s.line,
                                    expected=f"x in {x0:.2f}..{x1:.2f}, y in {y0:.2f}..{y1:.2f}")
+                    for other in spec.objects:
+                        if other.name == s.object:
+                            continue
+                        ini = spec.init[other.name]
+                        need = r + other.geometry.footprint_radius + ini.rand_xy * math.sqrt(2)
+                        if math.hypot(x - ini.position[0], y - ini.position[1]) < need:
+                            raise _err(p, f"place {s.object} at [{x:g}, {y:g}] may land on {other.name}", s.line,
+                                       expected=f"at least {need:.2f} m from {other.name}'s place "
+                                                f"[{ini.position[0]:g}, {ini.position[1]:g}]")
                 del held[hand]
                 del holder[s.object]
         out.append(replace(s, hand=hand))
@@ -734,6 +743,8 @@ class Planner:
         self.notes: dict[str, Any] = {"pour_sides": []}
         #: (object, pose) samples along every carry, for keeping the resting hands out of the way
         self.carried: list[tuple[str, Pose]] = []
+        #: hand -> (time it set off back to rest, speed), while another hand's step runs
+        self.returning: dict[str, tuple[float, float]] = {}
 
     # -- timing
     def _dur(self, dist: float, speed: float, minimum: float) -> float:
@@ -872,6 +883,37 @@ class Planner:
                 return cand
         return Pose.from_pq(p + u * 0.48, upright.q)
 
+    def _next_step_after(self, after: Step) -> Step | None:
+        steps = list(self.script.steps)
+        i = steps.index(after)
+        return steps[i + 1] if i + 1 < len(steps) else None
+
+    def _finish_returns(self, acting: str | None) -> None:
+        """Hands that set off back to rest while ``acting`` began its step: their hold
+        segments since then become the way back (at their speed) and a rest."""
+        for h, (t0, speed) in list(self.returning.items()):
+            if h == acting:
+                continue
+            path = self.hands[h]
+            start = path.pose(t0)
+            goal = path.rest
+            p0, p1 = np.asarray(start.p), np.asarray(goal.p)
+            dist = float(np.linalg.norm(p1 - p0))
+            bump = min(0.08, 0.25 * dist)
+            dur = self._dur(dist + 2 * bump, speed, 0.35)
+            if t0 + dur > self.t:  # the other hand's step was shorter: everyone waits for this one
+                self._hold_all(t0 + dur - self.t, except_hand=None)
+                self.t = t0 + dur
+
+            def fn(s: float, p0=p0, p1=p1, q0=start.q, q1=goal.q, bump=bump) -> Pose:
+                u = min_jerk(s)
+                return Pose.from_pq(p0 + (p1 - p0) * u + UP * (4 * bump * u * (1 - u)), slerp(q0, q1, u))
+            keep = [sg for sg in path.segments if sg.t1 <= t0 + 1e-9]
+            path.segments[:] = keep + [Segment(t0, t0 + dur, fn, "back to rest"),
+                                       Segment(t0 + dur, self.t, lambda s, g=goal: g, "hold")]
+            self.current[h] = goal
+            del self.returning[h]
+
     def _next_step_with(self, name: str, after: Step) -> Step | None:
         steps = list(self.script.steps)
         i = steps.index(after)
@@ -960,8 +1002,14 @@ class Planner:
         back = Pose.from_pq(np.asarray(palm.p) - a * 0.10 + UP * 0.07, palm.q)
         _, t_end = self.move_hand(hand, back, speed * 0.6, bump=0.0, minimum=0.45, what=f"let go of {name}")
         self.labels.append(TruthLabel("place", hand, name, None, t_start, t_end, st.line))
-        # back to rest before anything else: the hand leaves the object it put down clearly
-        self.move_hand(hand, self.hands[hand].rest, speed, what="back to rest")
+        # Back to rest before anything else: the hand leaves the object it put down clearly. If
+        # the other hand acts next, it sets off at once, while this one goes back (as people
+        # do; and a camera sees both hands at once, so it cannot take one for the other).
+        nxt = self._next_step_after(st)
+        if nxt is not None and nxt.action != "wait" and nxt.hand != hand:
+            self.returning[hand] = (self.t, speed)
+        else:
+            self.move_hand(hand, self.hands[hand].rest, speed, what="back to rest")
 
     def run(self, lead_in: float = 0.6, lead_out: float = 0.6) -> Plan:
         self._hold_all(lead_in)
@@ -976,6 +1024,8 @@ class Planner:
             elif st.action == "wait":
                 self._hold_all(st.duration_s or 1.0)
                 self.t += st.duration_s or 1.0
+            self._finish_returns(st.hand if st.action != "wait" else None)
+        self._finish_returns(None)
         for h in HANDS:
             if np.linalg.norm(np.asarray(self.current[h].p) - np.asarray(self.hands[h].rest.p)) > 1e-3:
                 self.move_hand(h, self.hands[h].rest, self.script.speed, what="back to rest")
