@@ -145,9 +145,7 @@ def can_render():
     else:
         icd, why = find_icd(), "no Vulkan driver SAPIEN accepts (bash scripts/setup_vulkan.sh)"
     if icd is None and not os.environ.get("VK_ICD_FILENAMES"):
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(why + " - CI must render")
-        pytest.skip(why)
+        pytest.fail(why + " (the set-up installs it; rendering is a required feature)")
     return True
 
 

@@ -61,7 +61,6 @@ def test_instance_names_the_trees_use():
     assert {"bottle_1", "bowl_1", "whisk_1", "cup_1", "cereals_1"} <= set(kit.object_names())
 
 
-@pytest.mark.skipif(not HAVE_SAPIEN, reason="sapien not installed")
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
 def test_scene_file_builds_and_particles_start_inside(path):
     from pbd_bt.sim.env import SimEnv

@@ -8,7 +8,6 @@ import importlib.util
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("toppra") is None, reason="toppra not installed")
 
 
 def _paths():

@@ -3,6 +3,7 @@ determinism and the tree runner. Fixed seeds; the whole file runs in about a min
 
 from __future__ import annotations
 
+import os
 import importlib.util
 import json
 import textwrap
@@ -12,9 +13,6 @@ import pytest
 
 from pbd_bt.world import FailureReason, JobStatus
 
-pytestmark = pytest.mark.skipif(
-    any(importlib.util.find_spec(m) is None for m in ("sapien", "mplib", "toppra", "mani_skill")),
-    reason="simulation extras not installed")
 
 REPO = Path(__file__).resolve().parent.parent
 SCENES = REPO / "sim_scenes"
@@ -205,7 +203,6 @@ def test_run_tree_in_sim_is_deterministic_and_reports(tmp_path):
     assert not list(tmp_path.glob(".*"))  # written atomically, no temporary left
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pbd_bt.trees") is None, reason="pbd_bt.trees not written yet")
 def test_paper_tree_file_runs_in_its_scene(tmp_path):
     from pbd_bt.sim.runner import run_tree_file
 
@@ -219,8 +216,9 @@ def test_paper_tree_file_runs_in_its_scene(tmp_path):
 def test_video_is_rendered_when_vulkan_is_available(tmp_path):
     from pbd_bt.sim.vulkan import find_icd
 
-    if find_icd() is None:
-        pytest.skip("no Vulkan driver (run scripts/setup_vulkan.sh)")
+    # the set-up installs a Vulkan driver SAPIEN accepts: its absence is a failure
+    assert find_icd() is not None or os.environ.get("VK_ICD_FILENAMES"), \
+        "no Vulkan driver (run scripts/setup_vulkan.sh)"
     from pbd_bt.sim.world import SimWorld
 
     out = tmp_path / "v.mp4"
@@ -243,7 +241,6 @@ def test_wilson_interval():
     assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == pytest.approx(1.0)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pbd_bt.trees") is None, reason="pbd_bt.trees not written yet")
 def test_evaluate_sim_command(tmp_path, capsys):
     from pbd_bt.cli import main
 

@@ -466,7 +466,6 @@ def test_cli_show_prints_the_tree(capsys):
     assert "grasp_watering_can" in capsys.readouterr().out
 
 
-@pytest.mark.skipif(shutil.which("dot") is None, reason="graphviz 'dot' is not installed")
 def test_cli_show_renders_svg(tmp_path, capsys):
     out = tmp_path / "tree.svg"
     assert main(["show", WATER, "--svg", str(out)]) == 0
