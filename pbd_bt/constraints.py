@@ -120,6 +120,8 @@ class FrameData:
     params: Params
     hands: dict[str, np.ndarray]
     hand_boxes: dict[str, np.ndarray]
+    #: hand -> (F,) in-plane roll (deg) from hand landmarks, for the hands that have it
+    hand_roll: dict[str, np.ndarray]
     boxes: dict[str, np.ndarray]
     centroids: dict[str, np.ndarray]
     th_d: float
@@ -155,11 +157,13 @@ class FrameData:
         s = scene.scale
         hands = {k: fill_short_nan_gaps(h.position, gap) for k, h in demo.hands.items()}
         hand_boxes = {k: fill_short_nan_gaps(h.box, gap) for k, h in demo.hands.items() if h.box is not None}
+        hand_roll = {k: np.asarray(h.roll, float) for k, h in demo.hands.items() if h.roll is not None}
         boxes = {k: fill_short_nan_gaps(o.box, gap) for k, o in demo.objects.items()}
         d = demo.dim
         cents = {k: 0.5 * (b[:, :d] + b[:, d:]) for k, b in boxes.items()}
         return cls(
-            demo=demo, scene=scene, params=params, hands=hands, hand_boxes=hand_boxes, boxes=boxes, centroids=cents,
+            demo=demo, scene=scene, params=params, hands=hands, hand_boxes=hand_boxes, hand_roll=hand_roll,
+            boxes=boxes, centroids=cents,
             th_d=params.th_d_m if metric else params.th_d_rel * s,
             th_n=max(1, int(round(params.th_n_s * fps))),
             gap=gap,
@@ -348,17 +352,40 @@ class C10Rotated(Constraint):
 
     Frame-to-frame changes of tracked boxes are mostly noise; the accumulated change of the
     diagonal's elevation angle from the object's resting box is what a tilt produces.
+
+    Given the hand ``h`` and its landmark roll (2D video), also true where that hand has turned
+    by at least ``hand_roll_deg`` since it grasped ``o``: a held object turned upside down has its
+    upright box again, but the hand holding it is turned over.
     """
 
     id = "C10"
     roles = ("o",)
     description = "rotation: the box diagonal's angle differs from its resting angle by > σ_angle"
 
-    def evaluate(self, fd, *, o, **_):
+    def evaluate(self, fd, *, o, h=None, **_):
         ang = fd.diagonal_angle(o)
         ref = float(diagonal_angle(fd.scene.rest[o][None], fd.scene.up)[0])
         with np.errstate(invalid="ignore"):
-            return np.abs(ang - ref) > fd.params.sigma_angle_deg
+            out = np.abs(ang - ref) > fd.params.sigma_angle_deg
+        if h is not None and h in fd.hand_roll:
+            out |= hand_turned(fd, h, o)
+        return out
+
+
+def hand_turned(fd: FrameData, h: str, o: str) -> np.ndarray:
+    """(F,) bool: hand ``h``'s roll differs by >= ``hand_roll_deg`` from its roll at the grasp
+    (the median over frames where it is at ``o`` (C5) while ``o`` still rests where it started)."""
+    roll = fd.hand_roll[h]
+    rest_c = 0.5 * (fd.scene.rest[o][:fd.demo.dim] + fd.scene.rest[o][fd.demo.dim:])
+    with np.errstate(invalid="ignore"):
+        at_rest = np.linalg.norm(fd.centroids[o] - rest_c, axis=1) < fd.lift
+        grasp = fd.eval("C5", h=h, o=o) & at_rest & np.isfinite(roll)
+    if not grasp.any():
+        return np.zeros(fd.n, bool)
+    ref = float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(roll[grasp]))))))  # circular mean
+    diff = np.abs((roll - ref + 180.0) % 360.0 - 180.0)
+    with np.errstate(invalid="ignore"):
+        return diff >= fd.params.hand_roll_deg
 
 
 @dataclass(frozen=True)

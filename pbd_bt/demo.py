@@ -19,7 +19,8 @@ File format ``pbd_bt.demo/1`` (JSON)::
     {"format": "pbd_bt.demo/1", "source": "...", "fps": 30.0, "dim": 3, "units": "m",
      "up": [0, -1, 0], "frames": [0, 1, ...], "image_size": [1920, 1080] | null,
      "table": [x0, y0, (z0,) x1, y1, (z1)] | null,
-     "hands": {"right": {"position": [[x, y, z] | null, ...], "box": [[...] | null, ...] | null}},
+     "hands": {"right": {"position": [[x, y, z] | null, ...], "box": [[...] | null, ...] | null,
+                         "roll": [deg | null, ...]}},           # roll: optional, 2D landmarks
      "objects": {"bottle_1": {"label": "bottel", "box": [[...] | null, ...],
                               "score": [0.9 | null, ...] | null}},
      "meta": {...}}
@@ -43,11 +44,15 @@ HAND_NAMES = ("left", "right")
 
 @dataclass(frozen=True, eq=False)
 class HandTrack:
-    """One hand over all frames. ``position``: (F, D) float; ``box``: (F, 2D) float or None."""
+    """One hand over all frames. ``position``: (F, D) float; ``box``: (F, 2D) float or None;
+    ``roll``: (F,) float or None — 2D hand-landmark inputs only: the in-plane angle (deg,
+    counter-clockwise, image up = 90) of the axis from the index to the little-finger knuckle,
+    NaN where unknown. It turns by about 180 degrees when the hand turns a held object over."""
 
     name: str
     position: np.ndarray
     box: np.ndarray | None = None
+    roll: np.ndarray | None = None
 
     def present(self) -> np.ndarray:
         """(F,) bool: frames where the position is known."""
@@ -136,7 +141,8 @@ class Demonstration:
             "image_size": list(self.image_size) if self.image_size else None,
             "table": _row(self.table) if self.table is not None else None,
             "hands": {h.name: {"position": _rows(h.position),
-                               "box": _rows(h.box) if h.box is not None else None}
+                               "box": _rows(h.box) if h.box is not None else None,
+                               **({"roll": _col(h.roll)} if h.roll is not None else {})}
                       for h in self.hands.values()},
             "objects": {o.instance: {"label": o.label, "box": _rows(o.box),
                                      "score": _col(o.score) if o.score is not None else None}
@@ -191,6 +197,8 @@ def validate(demo: Demonstration) -> None:
         _check_array(h.position, (F, d), f"hand {h.name!r} position", demo)
         if h.box is not None:
             _check_array(h.box, (F, 2 * d), f"hand {h.name!r} box", demo)
+        if h.roll is not None:
+            _check_array(np.asarray(h.roll, float)[:, None], (F, 1), f"hand {h.name!r} roll", demo)
     for o in demo.objects.values():
         _check_array(o.box, (F, 2 * d), f"object {o.instance!r} box", demo)
         ok = o.present()
@@ -254,8 +262,12 @@ def demo_from_json(data: Any, path: str = "<memory>") -> Demonstration:
             raise InputError(f"hand {name!r} must be an object", path=path)
         pos = _array(h.get("position"), dim, f"hand {name!r} position", path, frames)
         box = h.get("box")
+        roll = h.get("roll")
         hands[name] = HandTrack(name, pos, None if box is None else
-                                _array(box, 2 * dim, f"hand {name!r} box", path, frames))
+                                _array(box, 2 * dim, f"hand {name!r} box", path, frames),
+                                None if roll is None else
+                                _array([[x] if x is not None else None for x in roll] if isinstance(roll, list)
+                                       else roll, 1, f"hand {name!r} roll", path, frames)[:, 0])
     objects = {}
     for inst, o in (data.get("objects") or {}).items():
         if not isinstance(o, dict) or not isinstance(o.get("label"), str):

@@ -13,6 +13,16 @@ Ground truth formats:
 Matching: same action, same hand (``unknown`` matches either), same object (and the same target
 where both name one), overlapping frame ranges; one-to-one by maximum overlap (Hungarian).
 Object names are compared by ontology class plus instance number, so ``bottel_1`` = ``bottle_1``.
+
+Descriptive truth names ("can", "salt shaker": real clips labelled by eye) carry no instance
+number; with ``category=`` they are matched through a one-to-one *object mapping*: each labelled
+object stands for at most one recognised instance and vice versa (the mapping that explains most
+actions wins, a class of the same kind preferred). A recognised instance may stand for a labelled
+object of the same ontology category (both containers): a fixed-vocabulary detector names an
+object it has no class for (COCO has no "can") by the nearest class it has ("cup"), so the class
+name alone cannot say whether the right object was handled; the mapping can — one physical
+object, one track, the right actions at the right times. Without ``category=`` the names must be
+the same kind (``kin``).
 """
 
 from __future__ import annotations
@@ -194,18 +204,33 @@ def _prf(c: dict[str, int]) -> dict[str, float]:
 
 def match_actions(pred: Sequence[Action], truth: Sequence[TruthAction],
                   resolve: Callable[[str], str | None] | None = None, source: str = "",
-                  kin: Callable[[str, str], bool] | None = None) -> list[Match]:
+                  kin: Callable[[str, str], bool] | None = None,
+                  category: Callable[[str, str], bool] | None = None) -> list[Match]:
     """One-to-one matching by maximum frame overlap among compatible pairs.
 
     ``kin(class_a, class_b)`` decides whether a descriptive truth name ("mug") and a detector's
-    class ("cup") name the same kind of object; default: the same ontology class.
+    class ("cup") name the same kind of object; default: the same ontology class. ``category``:
+    match descriptive names through a one-to-one object mapping within an ontology category
+    (module docstring).
     """
-    def compatible(a: Action, t: TruthAction) -> bool:
+    def same_event(a: Action, t: TruthAction) -> bool:
         if a.action != t.action:
             return False
         if t.hand not in ("unknown", a.hand) and a.hand != "unknown":
             return False
-        if t.object is not None and object_key(a.object, resolve) != object_key(t.object, resolve):
+        return min(a.end_frame, t.end_frame) >= max(a.start_frame, t.start_frame)
+
+    mapping = None
+    if category is not None and resolve is not None:
+        mapping = _object_mapping(pred, truth, resolve, kin, category, same_event)
+
+    def compatible(a: Action, t: TruthAction) -> bool:
+        if not same_event(a, t):
+            return False
+        if mapping is not None and t.object and not _NUM.match(t.object):
+            if mapping.get(t.object) != a.object:
+                return False
+        elif t.object is not None and object_key(a.object, resolve) != object_key(t.object, resolve):
             if t.object and not (resolve and _class_only_match(a.object, t.object, resolve, kin)):
                 return False
         if a.target and t.target and object_key(a.target, resolve) != object_key(t.target, resolve):
@@ -233,6 +258,27 @@ def match_actions(pred: Sequence[Action], truth: Sequence[TruthAction],
     return out
 
 
+def _object_mapping(pred: Sequence[Action], truth: Sequence[TruthAction], resolve: Callable[[str], str | None],
+                    kin: Callable[[str, str], bool] | None, category: Callable[[str, str], bool],
+                    same_event: Callable[[Action, TruthAction], bool]) -> dict[str, str]:
+    """Descriptive truth object -> recognised instance, one-to-one, maximising the actions the
+    pair explains (same action, hand and time); a pair of the same kind (``kin``) wins ties."""
+    names = sorted({t.object for t in truth if t.object and not _NUM.match(t.object)})
+    insts = sorted({a.object for a in pred if a.object})
+    if not names or not insts:
+        return {}
+    score = np.zeros((len(names), len(insts)))
+    for i, name in enumerate(names):
+        for j, inst in enumerate(insts):
+            if not (_class_only_match(inst, name, resolve, category)):
+                continue
+            n = sum(1 for t in truth if t.object == name for a in pred if a.object == inst and same_event(a, t))
+            if n:
+                score[i, j] = n + (0.5 if _class_only_match(inst, name, resolve, kin) else 0.0)
+    rows, cols = linear_sum_assignment(-score)
+    return {names[i]: insts[j] for i, j in zip(rows, cols) if score[i, j] > 0}
+
+
 def _class_only_match(a: str, t: str, resolve: Callable[[str], str | None],
                       kin: Callable[[str, str], bool] | None = None) -> bool:
     """Descriptive truth names ('salt shaker') carry no instance number: compare classes only."""
@@ -254,16 +300,29 @@ def ontology_kin(onto: Any) -> Callable[[str, str], bool]:
     return kin
 
 
+def ontology_category(onto: Any) -> Callable[[str, str], bool]:
+    """Same ontology category: the two classes share their ancestor just below the root
+    (Cup and Can are both containers; a Coaster and a Tray both support surfaces)."""
+    def top(c: str) -> str:
+        anc = onto.ancestors(c)
+        return anc[-2] if len(anc) >= 2 else c
+
+    def same(a: str, b: str) -> bool:
+        return a == b or top(a) == top(b)
+    return same
+
+
 def evaluate(pairs: Iterable[tuple[ActionSequence, Sequence[TruthAction], str]],
              resolve: Callable[[str], str | None] | None = None,
-             actions: Iterable[str] | None = None, kin: Callable[[str, str], bool] | None = None) -> EvalResult:
+             actions: Iterable[str] | None = None, kin: Callable[[str, str], bool] | None = None,
+             category: Callable[[str, str], bool] | None = None) -> EvalResult:
     """Evaluate (prediction, truth, name) pairs; ``actions`` restricts to those action names."""
     res = EvalResult()
     keep = set(actions) if actions else None
     for seq, truth, name in pairs:
         p = [a for a in seq.actions if keep is None or a.action in keep]
         t = [a for a in truth if keep is None or a.action in keep]
-        res.matches += match_actions(p, t, resolve, name, kin)
+        res.matches += match_actions(p, t, resolve, name, kin, category)
     return res
 
 

@@ -48,6 +48,11 @@ class Params:
     sigma_angle_deg: float = 15.0
     #: Minimum fraction of a pour segment that must be tilted (C10).
     min_tilt_fraction: float = 0.3
+    #: C10 from the hand (2D hand-landmark inputs): the holding hand's in-plane roll differs from
+    #: its roll at the grasp by at least this (deg) — the object is turned over (sprinkling,
+    #: emptying), which an axis-aligned box cannot show (upside down it has its upright shape).
+    #: Reaching and carrying turn a hand by up to ~80 degrees on the real clips, hence the margin.
+    hand_roll_deg: float = 120.0
     #: C12 "x_active ≈ x_passive": horizontal gap between the boxes (box mode) or between the
     #: centroids (centroid mode) within sigma_above; 3D metres / 2D relative to s.
     sigma_above_m: float = 0.10

@@ -30,7 +30,7 @@ from .demo import Demonstration
 from .errors import InputError
 from .params import Params
 from .resources import package_data
-from .scene import SceneAnalysis, analyse_scene
+from .scene import SceneAnalysis, analyse_scene, vertical_split
 from .yamlutil import load_yaml
 
 DEFS_FORMAT = "pbd_bt.action_defs/1"
@@ -264,7 +264,8 @@ def find_episodes(fd: FrameData) -> list[Episode]:
     cands.sort(key=lambda ep: (-ep.motion_frames * ep.max_disp, ep.start))
     kept: list[Episode] = []
     for ep in cands:
-        if any(k.hand == ep.hand and k.start <= ep.end and ep.start <= k.end for k in kept):
+        # one shared boundary frame (one hold ends where the next begins) is not an overlap
+        if any(k.hand == ep.hand and min(k.end, ep.end) - max(k.start, ep.start) >= 1 for k in kept):
             continue
         kept.append(ep)
     kept.sort(key=lambda ep: (ep.start, ep.hand))
@@ -374,7 +375,7 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
         and not any(o.obj == p and o.start <= e and s <= o.end for o in hands_eps)]
     min_len = max(fd.th_n, int(round(d.min_duration_s * fd.demo.fps)))
     best: list[Action] = []
-    best_frames = 0
+    best_key: tuple[int, float] = (0, 0.0)
     for p in targets:
         roles = {"h": ep.hand, "o": ep.obj} | ({"p": p} if p else {})
         mask = np.ones(e - s + 1, bool)
@@ -408,8 +409,20 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
             acts.append(Action(d.name, ep.hand, ep.obj, p, int(s + a), int(s + b), round(conf, 3),
                                tuple(dict.fromkeys(cons))))
         frames = sum(x.end_frame - x.start_frame + 1 for x in acts)
-        if frames > best_frames:
-            best, best_frames = acts, frames
+        if not frames:
+            continue
+        # equal evidence for two targets (both under the spout): the one closest beneath the
+        # object wins (mean horizontal centroid distance over the action), not the track order
+        sel = np.concatenate([np.arange(x.start_frame, x.end_frame + 1) for x in acts])
+        if p is not None:
+            _, xo = vertical_split(fd.centroids[ep.obj][sel], fd.scene.up)
+            _, xp = vertical_split(fd.centroids[p][sel], fd.scene.up)
+            dist = float(np.nanmean(np.linalg.norm(xo - xp, axis=1))) if np.isfinite(xo - xp).any() else np.inf
+        else:
+            dist = 0.0
+        key = (frames, -dist)
+        if key > best_key or not best:
+            best, best_key = acts, key
     return best
 
 

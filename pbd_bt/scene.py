@@ -148,6 +148,22 @@ def fit_support_plane(demo: Demonstration, up: np.ndarray, window: int = 5,
     return n, float(offset)
 
 
+def _held_when_first_seen(demo: Demonstration, inst: str, reach: float, n: int = 10) -> bool:
+    """A hand is within ``reach`` of the object's box on most of its first ``n`` known frames."""
+    o = demo.objects[inst]
+    idx = np.nonzero(o.present())[0][:n]
+    if len(idx) == 0:
+        return False
+    d = demo.dim
+    near = np.zeros(len(idx), bool)
+    for h in demo.hands.values():
+        p = h.position[idx]
+        gap = np.maximum(np.maximum(o.box[idx, :d] - p, p - o.box[idx, d:]), 0.0)
+        with np.errstate(invalid="ignore"):
+            near |= np.linalg.norm(gap, axis=1) <= reach
+    return bool(near.mean() > 0.5)
+
+
 def analyse_scene(demo: Demonstration, ontology: _Knowledge | None, params: Params) -> SceneAnalysis:
     """Run the initial scene analysis on the first frames of ``demo``."""
     up = demo.up_vector
@@ -166,8 +182,12 @@ def analyse_scene(demo: Demonstration, ontology: _Knowledge | None, params: Para
     rest = {k: first_rest_box(o.box) for k, o in demo.objects.items()}
     known = [b for k, b in rest.items() if np.isfinite(b).all() and infos[k].cls is not None]
     d = demo.dim
-    if known:
-        diag = [float(np.linalg.norm(b[d:] - b[:d])) for b in known]
+    # the object scale s is that of the things on the table, not of the table (a detected
+    # "dining table" box would otherwise drag the median to the size of the view)
+    sized = [b for k, b in rest.items() if np.isfinite(b).all() and infos[k].cls is not None
+             and infos[k].cls != "Table"]
+    if sized:
+        diag = [float(np.linalg.norm(b[d:] - b[:d])) for b in sized]
         scale = float(np.median(diag))
     else:
         scale = 0.15 if demo.units == "m" else float(max(demo.image_size or (640, 480))) / 8
@@ -181,7 +201,21 @@ def analyse_scene(demo: Demonstration, ontology: _Knowledge | None, params: Para
         table = np.asarray(demo.table, dtype=float)
     elif known:
         allb = np.stack(known)
+        if not metric:
+            # an object first seen in a hand (lifted before the detector found it) was not
+            # resting: its first box says nothing about where the table is
+            free = [b for k, b in rest.items() if np.isfinite(b).all() and infos[k].cls is not None
+                    and not _held_when_first_seen(demo, k, (params.th_d_rel + params.hand_point_extra_rel) * scale)]
+            if free:
+                allb = np.stack(free)
         table = np.concatenate([allb[:, :d].min(0) - margin, allb[:, d:].max(0) + margin])
+        if not metric and demo.image_size:
+            # a table filmed from across it spans the view sideways: only its depth (the image
+            # rows of the resting objects, grown by the margin) bounds T; objects put down beside
+            # the others (a can moved onto a tray to the right) are still on it
+            horiz = np.abs(up) < 0.5
+            table[:d][horiz] = 0.0
+            table[d:][horiz] = float(demo.image_size[0]) if horiz[0] else float(demo.image_size[1])
     else:
         table = None
     if metric:

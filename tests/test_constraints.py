@@ -116,6 +116,42 @@ def test_c10_rotation_from_the_box_diagonal():
     assert C10Rotated().evaluate(fd, o="cup_1").tolist() == [False, False, False, True, False]
 
 
+def test_c10_hand_turned_over_an_upside_down_object():
+    # the box of a shaker turned upside down is upright again (no box tilt), but the hand holding
+    # it has rolled ~165 degrees since the grasp; a hand turning ~70 degrees while carrying is not
+    upright = [100, 100, 140, 200]
+    n = 8
+    hand = [[120, 150]] * n
+    demo, infos = tiny(hand, [upright] * 3 + [[100, 0, 140, 100]] * 5)
+    for roll, want in (([80.0] * 3 + [-85.0] * 5, [False] * 3 + [True] * 5),
+                       ([80.0] * 3 + [150.0] * 5, [False] * n),          # 70 degrees: reaching, carrying
+                       ([80.0, np.nan, 80.0] + [np.nan] * 5, [False] * n)):  # unknown: no evidence
+        d = demo.with_(hands={"right": HandTrack("right", np.asarray(hand, float), roll=np.asarray(roll))})
+        fd = fd_of(d, infos)
+        assert not C10Rotated().evaluate(fd, o="cup_1").any()          # the box alone sees nothing
+        assert C10Rotated().evaluate(fd, o="cup_1", h="right").tolist() == want
+
+
+def test_scene_2d_table_band_and_scale_without_a_detected_table(ontology):
+    from pbd_bt.scene import analyse_scene
+    n = 20
+    cup = np.tile([100.0, 300, 140, 360], (n, 1))
+    held = np.tile([400.0, 100, 440, 160], (n, 1))        # first seen in the hand, up in the air
+    table = np.tile([0.0, 200, 640, 480], (n, 1))          # a detected table's box is not an object size
+    hand = np.tile([420.0, 130], (n, 1))
+    demo = Demonstration("t", 10.0, np.arange(n), 2, "px", (0.0, -1.0), {"right": HandTrack("right", hand)},
+                         {"cup_1": ObjectTrack("cup_1", "cup", cup),
+                          "bottle_1": ObjectTrack("bottle_1", "bottle", held),
+                          "dining_table_1": ObjectTrack("dining_table_1", "dining table", table)},
+                         image_size=(640, 480))
+    sc = analyse_scene(demo, ontology, Params())
+    assert sc.scale == pytest.approx(np.hypot(40, 60))
+    # sideways the table spans the view; in depth, the band of the things at rest, grown by the
+    # margin (the bottle first seen in the hand, at y 100-160, does not pull it up)
+    s = sc.scale
+    np.testing.assert_allclose(sc.table, [0, 200 - s, 640, 480 + s])
+
+
 def test_c11_on_table_2d():
     table = np.array([0, 50, 500, 400.0])
     demo, infos = tiny([[0, 0]] * 3, [[100, 100, 140, 200], [600, 100, 640, 200], [100, 0, 140, 40]])

@@ -142,6 +142,40 @@ def test_matching_is_one_to_one_and_needs_overlap(ontology):
     assert match_actions([Action("pick", "right", "bottel_1", None, 10, 20, 1.0, ())], t, ontology.resolve)[0].truth is None
 
 
+@pytest.mark.parametrize("shift", [0.3, -0.3])
+def test_two_pour_targets_with_equal_evidence_the_closest_wins_not_track_order(ontology, shift):
+    # a second bowl overlapping the first: the cup is above both for the same frames (a tie)
+    from pbd_bt.demo import ObjectTrack
+    demo, _ = make_demo(Script())
+    b = demo.objects["bowl_1"]
+    other = ObjectTrack("bowl_2", "bowl", b.box + np.array([1, 0, 1, 0]) * (b.box[0, 2] - b.box[0, 0]) * shift)
+    targets = set()
+    for objs in ({"bowl_2": other, **demo.objects}, {**demo.objects, "bowl_2": other}):
+        rec = recognise(demo.with_(objects=objs), ontology)
+        targets |= {a.target for a in rec.sequence.actions if a.action == "pour"}
+    assert len(targets) == 1
+
+
+def test_descriptive_truth_names_match_through_a_one_to_one_object_mapping(ontology):
+    # real clips are labelled "can", "mug": a COCO detector names both "cup". Each labelled
+    # object stands for one recognised instance, within an ontology category
+    from pbd_bt.actions import Action
+    from pbd_bt.evaluate import ontology_category, ontology_kin
+    kin, cat = ontology_kin(ontology), ontology_category(ontology)
+    t = [TruthAction("pick", "right", "mug", None, 10, 20), TruthAction("pick", "right", "can", None, 50, 60)]
+    p = [Action("pick", "right", "cup_1", None, 12, 22, 1.0, ()), Action("pick", "right", "cup_2", None, 52, 58, 1.0, ())]
+
+    def tp(pred, truth, **kw):
+        return sum(1 for m in match_actions(pred, truth, ontology.resolve, kin=kin, **kw) if m.pred and m.truth)
+    assert tp(p, t) == 1                   # by class kin alone only the mug is a cup's kind
+    assert tp(p, t, category=cat) == 2     # cup_2 stands for the can (both containers)
+    # one instance cannot be two labelled objects
+    p_same = [p[0], Action("pick", "right", "cup_1", None, 52, 58, 1.0, ())]
+    assert tp(p_same, t, category=cat) == 1
+    # nor another category (a support surface for a container)
+    assert tp([Action("pick", "right", "plate_1", None, 52, 58, 1.0, ())], t[1:], category=cat) == 0
+
+
 def test_dev_set_f1_floor(kit_takes, kit_truth, ontology):
     """All ten dev takes, one parameter set: pick, place and pour each reach F1 >= 0.8."""
     from pbd_bt.evaluate import load_truth

@@ -247,7 +247,11 @@ def test_class_flicker_of_one_object_is_not_a_second_object():
             items.append((box(100.5 + f, 100), "bottle", 0.4))
         per.append(dets(*items))
     assert list(track_detections(per)) == ["cup_1"]
-    assert sorted(track_detections(per, config=TrackerConfig(flicker_iou=None))) == ["bottle_1", "cup_1"]
+    # cup and bottle are one kind of vessel for tracking: one identity even without the flicker rule
+    assert list(track_detections(per, config=TrackerConfig(flicker_iou=None))) == ["cup_1"]
+    assert list(track_detections(per, config=TrackerConfig(class_groups=()))) == ["cup_1"]
+    assert sorted(track_detections(per, config=TrackerConfig(flicker_iou=None, class_groups=()))) == \
+        ["bottle_1", "cup_1"]
     # a bottle standing next to the cup is kept
     per = [dets((box(100, 100), "cup"), (box(140, 100), "bottle")) for _ in range(10)]
     assert sorted(track_detections(per)) == ["bottle_1", "cup_1"]
@@ -264,3 +268,145 @@ def test_nms_without_opencv_matches(monkeypatch):
     with_cv = sorted(nms(boxes, scores, keys, 0.5, 0.2).tolist())
     monkeypatch.setitem(sys.modules, "cv2", None)
     assert sorted(nms(boxes, scores, keys, 0.5, 0.2).tolist()) == with_cv
+
+
+# -- hand-conditioned tracking: the held object follows the hand --------------------------------
+
+def hbox(cx, cy, s=40.0):
+    return [cx - s / 2, cy - s / 2, cx + s / 2, cy + s / 2]
+
+
+def carry_scene(redetect=True, release_then_leave=False):
+    """A cup rests at (100, 200) for 10 frames; the hand reaches it (frames 5-14), grasps it
+    (covering it), carries it along an arc to (300, 200) (frames 15-34, the detector loses it the
+    whole way: occlusion, blur) and puts it down; it is seen again from frame 35 (``redetect``).
+    With ``release_then_leave`` the hand leaves after putting it down and the cup is found only
+    once the hand is gone (frame 42 on)."""
+    per, hands = [], []
+    for f in range(50):
+        if f < 15:
+            hx, hy = 100 - 60 + min(f, 10) * 6, 190
+            cup = box(100, 200)
+        elif f < 35:
+            u = (f - 15) / 19
+            hx, hy = 100 + 200 * u, 190 - 120 * np.sin(np.pi * u)   # an arc, far from a straight line
+            cup = None
+        else:
+            hx, hy = (300 + (f - 35) * 25, 190 - (f - 35) * 10) if release_then_leave else (300, 190)
+            cup = box(300, 200) if redetect and (not release_then_leave or f >= 42) else None
+        per.append(dets((cup, "cup", 0.9)) if cup is not None else Detections.empty())
+        hands.append(np.array([hbox(hx, hy)]))
+    return per, hands
+
+
+def run_tracker(per, hands, config=None, foreign=None):
+    trk = IoUTracker(config or TrackerConfig())
+    for row, d in enumerate(per):
+        trk.update(row, d, hands=hands[row] if hands is not None else None,
+                   foreign=None if foreign is None else foreign[row])
+    return trk.tracks(len(per)), trk
+
+
+def test_held_object_follows_the_hand_and_is_found_again():
+    per, hands = carry_scene()
+    tr, trk = run_tracker(per, hands)
+    assert list(tr) == ["cup_1"]  # one identity through the carry
+    cup = tr["cup_1"]
+    assert cup.present().all()
+    c = cup.centroid()
+    # mid-carry the cup is where the hand carried it (the arc's top), not on the straight line
+    # between where it was lost and found (y = 200)
+    assert c[25, 1] < 120 and abs(c[25, 0] - (100 + 200 * 10 / 19)) < 15
+    assert np.isnan(cup.score[15:35]).all()           # inferred, not detected
+    assert trk.carried_frames["cup_1"] == 20
+    # without the hand model the 20-frame gap stays unknown (longer than max_gap)
+    tr0, _ = run_tracker(per, hands, TrackerConfig(hold_max_age=0))
+    assert np.isnan(tr0[list(tr0)[0]].box[20:30]).all()
+
+
+def test_carried_stretch_never_confirmed_is_dropped():
+    # the cup is never seen again after the grasp: where it went is not invented
+    per, hands = carry_scene(redetect=False)
+    tr, trk = run_tracker(per, hands)
+    cup = tr["cup_1"]
+    assert cup.present()[:15].all() and not cup.present()[15 + TrackerConfig().max_gap + 1:].any()
+    assert trk.carried_frames["cup_1"] == 0
+
+
+def test_object_found_after_the_hand_left_rests_where_it_was_released():
+    per, hands = carry_scene(release_then_leave=True)
+    tr, _ = run_tracker(per, hands)
+    assert list(tr) == ["cup_1"]
+    c = tr["cup_1"].centroid()
+    np.testing.assert_allclose(c[36:42], np.tile([300, 200], (6, 1)), atol=3)  # at rest after release
+    assert c[25, 1] < 120  # carried before
+
+
+def test_hand_passing_over_a_resting_object_does_not_carry_it():
+    # the hand sweeps over a resting cup (covering it, detections lost for 12 frames) and moves
+    # on; the cup is found where it was: a static fill, it never moved with the hand
+    per, hands = [], []
+    for f in range(40):
+        hx = 40 + f * 6
+        per.append(Detections.empty() if 12 <= f < 24 else dets((box(100, 200), "cup")))
+        hands.append(np.array([hbox(hx, 200)]))
+    tr, _ = run_tracker(per, hands)
+    assert list(tr) == ["cup_1"]
+    c = tr["cup_1"].centroid()
+    np.testing.assert_allclose(c, np.tile([100, 200], (40, 1)), atol=1e-6)
+
+
+def test_low_score_boxes_extend_tracks_only_near_a_hand():
+    # a cup whose score drops to 0.15 while a hand holds it (frames 10-29)
+    def scene(hand_near: bool, born_weak: bool = False):
+        per, hands = [], []
+        for f in range(30):
+            s = 0.15 if (f >= 10 or born_weak) else 0.9
+            per.append(dets((box(100 + 2 * max(0, f - 10), 200), "cup", s)))
+            hands.append(np.array([hbox(100 + 2 * max(0, f - 10), 185) if hand_near else hbox(400, 100)]))
+        return per, hands
+    tr, _ = run_tracker(*scene(True))
+    assert list(tr) == ["cup_1"] and tr["cup_1"].present().all()
+    assert tr["cup_1"].score[20] == pytest.approx(0.15)
+    tr, _ = run_tracker(*scene(False))
+    assert not tr["cup_1"].present()[10 + TrackerConfig().max_gap + 1:].any()  # no hand: ignored
+    tr, _ = run_tracker(*scene(True, born_weak=True))
+    assert tr == {}  # weak boxes never start a track
+
+
+def test_a_box_of_another_class_refinds_a_carried_object_only_where_it_was_carried():
+    # the cup is lost during the carry and after release seen only as "cell phone" (a COCO
+    # detector's class for a can seen from above): that box continues the cup's track
+    per, hands = carry_scene(redetect=False)
+    foreign = [Detections.empty()] * 35 + [dets((box(300, 200, 34, 44), "cell phone", 0.5))] * 15
+    tr, _ = run_tracker(per, hands, foreign=foreign)
+    assert list(tr) == ["cup_1"] and tr["cup_1"].label == "cup"
+    assert tr["cup_1"].present()[35:].all()
+    # far from where the hand carried it, it is something else (and never a track of its own)
+    foreign = [Detections.empty()] * 35 + [dets((box(500, 400, 34, 44), "cell phone", 0.5))] * 15
+    tr, _ = run_tracker(per, hands, foreign=foreign)
+    assert list(tr) == ["cup_1"] and not tr["cup_1"].present()[35:].any()
+
+
+def test_hand_roll_kept_only_where_the_label_agrees_with_the_side():
+    # one hand, the model's label flips to the other side on frames 3-4 (its landmarks then are
+    # fitted to the other hand: index and little finger swapped)
+    cands = []
+    for f in range(8):
+        flipped = f in (3, 4)
+        cands.append([HandCandidate(np.array([100.0 + f, 200.0]), 0.1 if flipped else 0.9, 0.9,
+                                    np.array(hbox(100 + f, 200)), "t", -90.0 if flipped else 80.0)])
+    hands, _ = assign_hand_sides(cands, image_size=(640, 480))
+    roll = hands["right"].roll
+    assert roll is not None and np.isnan(roll[3:5]).all()
+    np.testing.assert_allclose(roll[[0, 1, 2, 5, 6, 7]], 80.0)
+
+
+def test_certain_gloves_never_link_across_sides():
+    # a right glove seen on frames 0-9, then a left glove right there on frames 10-19 (the
+    # right one left the view): a colour detector's sides are certain, so this is the other hand
+    cands = [[HandCandidate(np.array([100.0, 200.0]), 1.0, 1.0, None, "colour")] for _ in range(10)]
+    cands += [[HandCandidate(np.array([104.0, 200.0]), 0.0, 1.0, None, "colour")] for _ in range(10)]
+    hands, stats = assign_hand_sides(cands, image_size=(640, 480))
+    assert hands["right"].present()[:10].all() and not hands["right"].present()[10 + 5:].any()
+    assert hands["left"].present()[10:].all() and stats["relabelled"] == 0

@@ -107,7 +107,8 @@ def register(sub) -> None:
                    help="ONNX output layout (default auto: from the output shape)")
     g.add_argument("--classes", help="class-name file (JSON list / {id: name} / one name per line); "
                                      "default COCO 80 names")
-    g.add_argument("--conf", type=float, help="detection score threshold (default 0.3)")
+    g.add_argument("--conf", type=float, help="detection score threshold for starting tracks (default 0.3; "
+                                              "weaker boxes near a hand only extend them)")
     g.add_argument("--hands", help="mediapipe (default), mediapipe-full, colour:CONFIG.yaml (gloves), none")
     g.add_argument("--pose", choices=["fallback", "on", "off"],
                    help="mediapipe Pose wrists: only where the hand model found none (default), always, never")

@@ -81,8 +81,8 @@ def cmd_evaluate(args) -> int:
     for p, t in zip(preds, truths):
         seq = load_actions(p)
         pairs.append((seq, load_truth(t, seq.fps), p.name))
-    from ..evaluate import ontology_kin
-    res = evaluate(pairs, onto.resolve, args.only, kin=ontology_kin(onto))
+    from ..evaluate import ontology_category, ontology_kin
+    res = evaluate(pairs, onto.resolve, args.only, kin=ontology_kin(onto), category=ontology_category(onto))
     if args.json:
         data = res.to_json(onto.resolve)
         if args.json == "-":

@@ -26,7 +26,8 @@ class PerceptionConfig:
     detector: str | None = None       # None: YOLOX-Nano from the model cache | MODEL.onnx | colour:CFG | none
     classes: str | None = None        # class-name file for the detector
     layout: str = "auto"              # ONNX output layout (auto | yolox | yolov5 | yolov8 | end2end)
-    conf: float = 0.3                 # detector score threshold
+    conf: float = 0.3                 # score threshold: boxes above start tracks (the detector runs lower, down
+                                      # to tracker.hand_score_threshold, for the hand-conditioned boxes)
     nms_iou: float = 0.45             # detector NMS overlap (YOLOX's own default)
     detect_every: int = 2             # run the object detector on every N-th frame
     hand_every: int = 1               # run the hand model on every N-th frame (gaps interpolated)

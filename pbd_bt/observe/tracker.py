@@ -16,6 +16,18 @@ Objects (:class:`IoUTracker`, :func:`track_detections`) — SORT-like, without a
    NaN there: NaN score = interpolated, not observed), then optionally smoothed (a centred moving
    average of ``smooth`` frames over each run of known boxes).
 
+What hands do to objects (``update(..., hands=, foreign=)``; video observation passes them):
+
+6. classes a detector confuses on one object (``class_groups``: cup, bottle, vase, wine glass) are
+   one tracking kind; boxes under ``score_threshold`` but above ``hand_score_threshold`` within
+   reach of a hand extend confirmed tracks (a grasp hides the object and halves its score);
+7. the held object follows the hand: a track that loses its detections while a hand holds it is
+   carried with that hand (hand centre + the recent grip offset, the object's median size) and
+   found again where it was carried — or where it was put down on the recent rows, once the hand
+   has left — by a box of its kind or of any class (``foreign``: its class is unreliable while
+   held). The carried stretch is kept only when found again near the carried box; a static fill
+   when found where it was lost; dropped otherwise (inferred, never invented).
+
 Instance ids are ``<class>_<n>``, numbered per class from 1 in order of first appearance.
 
 Hands (:func:`assign_hand_sides`): per frame 0-2 :class:`HandCandidate` (wrist position, the
@@ -104,6 +116,36 @@ class TrackerConfig:
     #: with a longer track of another class: one object whose class flickers (a salt shaker seen
     #: as "cup", some frames "bottle"). None: off
     flicker_iou: float | None = 0.6
+    #: classes a COCO detector confuses on one object (a can seen as "cup", lifted as "bottle"):
+    #: tracked as one kind (one identity across the class flicker); the instance takes its most
+    #: frequent class. Only for classifier labels (explicit ``Detections.groups`` are identities).
+    class_groups: tuple[tuple[str, ...], ...] = (("cup", "bottle", "vase", "wine glass"),)
+    #: hand-conditioned detection: a box of a tracked class scoring at least this (but under
+    #: ``score_threshold``) extends a confirmed track when it lies within reach of a hand (a
+    #: grasping hand hides the object and its score drops). Such boxes never start a track. None: off
+    hand_score_threshold: float | None = 0.1
+    #: "a hand is at the object": the gap between the hand's box and the object's box is at most
+    #: this fraction of the object box's diagonal
+    hold_reach: float = 0.25
+    #: the held object follows the hand: a confirmed track that loses its detections while a hand
+    #: holds it is carried along with that hand (its last box moved by the hand's displacement)
+    #: for up to this many frames, and found again by position there. 0: off
+    hold_max_age: int = 90
+    #: "holds it": the hand is at the object and either covers at least this fraction of the
+    #: object's box (a grasp hides it) or the object was moving (at least ``hold_motion`` of its
+    #: diagonal per frame) — a hand merely beside a resting object that the detector drops is not
+    #: carrying it
+    hold_cover: float = 0.3
+    hold_motion: float = 0.05
+    #: a carried stretch is kept only when the object is found again within this fraction of its
+    #: box diagonal of where the hand carried it (the residual is spread over the stretch); else
+    #: the gap is filled as static when the object is found where it was lost, else left unknown.
+    #: A carried stretch never confirmed by a detection is dropped: inferred, not invented.
+    hold_residual: float = 0.6
+    #: a detection of a class the caller does not track (``foreign=``: e.g. "cell phone" for a
+    #: can seen from the top) extends a carried track only with IoU >= this with the carried box
+    #: and areas within a factor of 2
+    foreign_iou: float = 0.3
 
 
 # -- box helpers ----------------------------------------------------------------------------------
@@ -224,10 +266,25 @@ class _Track:
     rows: list[int] = field(default_factory=list)
     boxes: list[np.ndarray] = field(default_factory=list)
     scores: list[float] = field(default_factory=list)
-    labels: list[str] = field(default_factory=list)
+    labels: list[str | None] = field(default_factory=list)  # None: a box of a foreign class
     det_index: list[int] = field(default_factory=list)  # index into that frame's Detections
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))  # centre px per frame
     confirmed: bool = False
+    #: the group comes from a classifier's class (not an explicit identity such as a colour entry)
+    classifier: bool = True
+    #: box of the hand at the object on the last matched row (None: no hand there)
+    anchor_hand: np.ndarray | None = None
+    #: (row, object centre - holding hand centre) on the recent matched rows a hand held it
+    grip: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    #: box of that hand now, followed row by row while the track is unmatched
+    cur_hand: np.ndarray | None = None
+    cur_hand_row: int = -1
+    #: row -> box carried with the hand on unmatched rows (the held-object hypothesis)
+    carried: dict[int, np.ndarray] = field(default_factory=dict)
+    #: row where the track was found again -> (row it was released on, the carried box there)
+    carried_pred: dict[int, tuple[int, np.ndarray]] = field(default_factory=dict)
+    #: set by the association: the carried row a matched box fits (None: the velocity prediction)
+    found_at: int | None = None
 
     @property
     def last_row(self) -> int:
@@ -238,7 +295,18 @@ class _Track:
         dt = min(row - self.last_row, max_extrapolate)
         return b + np.tile(self.velocity * dt, 2)
 
-    def add(self, row: int, box: np.ndarray, score: float, label: str, j: int = -1) -> None:
+    def carried_box(self) -> np.ndarray | None:
+        """Where the hand holding it has carried the object (None: no hand holds it): the hand's
+        centre plus the median grip offset of the last held rows (one blurred frame's box or
+        hand must not throw the whole carry off), with the object's median size."""
+        if self.anchor_hand is None or self.cur_hand is None:
+            return None
+        off = np.median(np.stack([g for _, g in self.grip[-5:]]), axis=0)
+        size = np.median(np.stack([b[2:] - b[:2] for b in self.boxes[-30:]]), axis=0)
+        c = _centre(self.cur_hand) + off
+        return np.concatenate([c - size / 2, c + size / 2])
+
+    def add(self, row: int, box: np.ndarray, score: float, label: str | None, j: int = -1) -> None:
         if self.rows:
             dt = row - self.last_row
             v = (_centre(box) - _centre(self.boxes[-1])) / max(dt, 1)
@@ -255,6 +323,13 @@ class IoUTracker:
     """Online tracker: call :meth:`update` once per processed frame (row), then :meth:`tracks`.
 
     Rows may be skipped (a detector run every other frame); ages are measured in rows.
+
+    With ``hands`` (the hand boxes seen on that row) the tracker also models what hands do to
+    objects: low-score boxes within reach of a hand extend tracks (``hand_score_threshold``), and
+    a track lost while a hand is at it is carried along with that hand (``hold_max_age``) until it
+    is found again there — by a box of its own kind or, with ``foreign``, of any class at the same
+    place and size. Carried frames are inferred, not detected: their score is NaN, and
+    :attr:`carried_frames` counts them per instance after :meth:`tracks`.
     """
 
     def __init__(self, config: TrackerConfig | None = None):
@@ -262,84 +337,240 @@ class IoUTracker:
         self._live: list[_Track] = []
         self._done: list[_Track] = []
         self._serial = 0
+        self._kind = {name.strip().lower(): grp[0] for grp in self.config.class_groups for name in grp}
+        #: instance -> number of frames filled by the held-object model (after :meth:`tracks`)
+        self.carried_frames: dict[str, int] = {}
 
-    def update(self, row: int, dets: Detections, *, raw: bool = True) -> None:
-        """Associate the detections of frame ``row``. ``raw``: apply score threshold and NMS."""
+    def _key(self, dets: Detections, i: int) -> str:
+        """Tracking key: an explicit group, else the class's kind (its confusable-class group)."""
+        if dets.groups is not None:
+            return dets.groups[i]
+        label = dets.labels[i]
+        return self._kind.get(label.strip().lower(), label)
+
+    def update(self, row: int, dets: Detections, *, raw: bool = True, hands: np.ndarray | None = None,
+               foreign: Detections | None = None) -> None:
+        """Associate the detections of frame ``row``. ``raw``: apply score threshold and NMS.
+
+        ``hands``: (K, 4) boxes of the hands seen on this row (any side), for the hand-conditioned
+        rules. ``foreign``: detections of classes the caller does not track, used only to find a
+        carried object again (never to start or steer a track otherwise).
+        """
         cfg = self.config
+        hand_boxes = np.zeros((0, 4)) if hands is None else np.asarray(hands, float).reshape(-1, 4)
+        hand_boxes = hand_boxes[np.isfinite(hand_boxes).all(axis=1)]
+        low = cfg.hand_score_threshold if (cfg.hand_score_threshold is not None and len(hand_boxes)) else None
         orig = np.arange(len(dets))  # index into the caller's detections
+        weak, weak_orig = Detections.empty(), np.zeros(0, int)
         if raw and len(dets):
-            keep = np.nonzero(dets.scores >= cfg.score_threshold)[0]
+            lo = cfg.score_threshold if low is None else min(cfg.score_threshold, low)
+            keep = np.nonzero(dets.scores >= lo)[0]
             dets, orig = dets.select(keep), orig[keep]
             if cfg.nms_iou is not None and len(dets):
-                keep = nms(dets.boxes, dets.scores, [dets.group_of(i) for i in range(len(dets))], cfg.nms_iou)
+                keep = nms(dets.boxes, dets.scores, [self._key(dets, i) for i in range(len(dets))], cfg.nms_iou)
                 dets, orig = dets.select(keep), orig[keep]
-        # age out: a track unseen for more than max_age frames is finished (kept if confirmed)
+            strong = dets.scores >= cfg.score_threshold
+            weak, weak_orig = dets.select(np.nonzero(~strong)[0]), orig[~strong]
+            dets, orig = dets.select(np.nonzero(strong)[0]), orig[strong]
+        # age out: a track unseen for more than max_age frames is finished (kept if confirmed);
+        # one carried by a hand lives up to hold_max_age while that hand is still followed
         still = []
         for t in self._live:
-            if row - t.last_row <= cfg.max_age:
+            age = row - t.last_row
+            carried = t.cur_hand is not None and age <= cfg.hold_max_age and row - t.cur_hand_row <= cfg.max_age
+            if age <= cfg.max_age or carried:
                 still.append(t)
             elif t.confirmed:
                 self._done.append(t)
         self._live = still
+        for t in self._live:  # follow the hand that was at each unmatched object
+            if t.cur_hand is not None and t.last_row < row and len(hand_boxes):
+                self._follow_hand(t, row, hand_boxes)
         groups: dict[str, list[int]] = {}
         for i in range(len(dets)):
-            groups.setdefault(dets.group_of(i), []).append(i)
+            groups.setdefault(self._key(dets, i), []).append(i)
         matched_tracks: set[int] = set()
+        matched_boxes: list[np.ndarray] = []
         for g in dict.fromkeys(list(groups) + [t.group for t in self._live]):
             det_idx = groups.get(g, [])
             tracks = [t for t in self._live if t.group == g]
             pairs = self._associate(row, tracks, dets.boxes[det_idx] if det_idx else np.zeros((0, 4)))
             used = set()
-            matched_boxes = []
+            group_boxes = []
             for ti, dj in pairs:
                 j = det_idx[dj]
-                tracks[ti].add(row, dets.boxes[j], dets.scores[j], dets.labels[j], orig[j])
-                if len(tracks[ti].rows) >= cfg.min_hits:
-                    tracks[ti].confirmed = True
+                self._add(tracks[ti], row, dets.boxes[j], dets.scores[j], dets.labels[j], orig[j], hand_boxes)
                 matched_tracks.add(id(tracks[ti]))
                 used.add(dj)
-                matched_boxes.append(dets.boxes[j])
+                group_boxes.append(dets.boxes[j])
+            matched_boxes += group_boxes
             for dj, j in enumerate(det_idx):
                 if dj in used:
                     continue
-                if cfg.birth_containment is not None and matched_boxes and \
-                        _containment(dets.boxes[j], np.stack(matched_boxes)).max() > cfg.birth_containment:
+                if cfg.birth_containment is not None and group_boxes and \
+                        _containment(dets.boxes[j], np.stack(group_boxes)).max() > cfg.birth_containment:
                     continue
                 self._serial += 1
-                t = _Track(self._serial, g)
-                t.add(row, dets.boxes[j], dets.scores[j], dets.labels[j], orig[j])
+                t = _Track(self._serial, g, classifier=dets.groups is None)
+                self._add(t, row, dets.boxes[j], dets.scores[j], dets.labels[j], orig[j], hand_boxes)
                 t.confirmed = cfg.min_hits <= 1
                 self._live.append(t)
                 matched_tracks.add(id(t))
+                matched_boxes.append(dets.boxes[j])
+        # weak boxes of a tracked kind within reach of a hand: extend a confirmed track, never start one
+        if len(weak) and len(hand_boxes):
+            taken = np.stack(matched_boxes) if matched_boxes else np.zeros((0, 4))
+            wg: dict[str, list[int]] = {}
+            for i in range(len(weak)):
+                b = weak.boxes[i]
+                # a weak box on an object already matched (any class) is that object, not another
+                if len(taken) and iou_matrix([b], taken).max() > 0.5:
+                    continue
+                if _within_reach(b, hand_boxes, cfg.hold_reach).any():
+                    wg.setdefault(self._key(weak, i), []).append(i)
+            for g, idx in wg.items():
+                tracks = [t for t in self._live if t.group == g and t.confirmed and id(t) not in matched_tracks]
+                for ti, dj in self._associate(row, tracks, weak.boxes[idx], overlap_only=True):
+                    j = idx[dj]
+                    self._add(tracks[ti], row, weak.boxes[j], weak.scores[j], weak.labels[j], weak_orig[j], hand_boxes)
+                    matched_tracks.add(id(tracks[ti]))
+                    matched_boxes.append(weak.boxes[j])
+        # any-class boxes where a carried object should be: found again (its class is unreliable
+        # while held: seen from the top, partly hidden)
+        if foreign is not None and len(foreign):
+            lo = cfg.score_threshold if low is None else min(cfg.score_threshold, low)
+            fb = foreign.boxes[foreign.scores >= lo]
+            taken = np.stack(matched_boxes) if matched_boxes else np.zeros((0, 4))
+            if len(fb) and len(taken):
+                fb = fb[iou_matrix(fb, taken).max(axis=1) <= 0.5]
+            tracks = [t for t in self._live if t.confirmed and id(t) not in matched_tracks
+                      and t.carried_box() is not None and t.last_row < row]
+            if len(fb) and tracks:
+                for ti, dj in self._associate(row, tracks, fb, strict=True):
+                    t = tracks[ti]
+                    self._add(t, row, fb[dj], float("nan"), None, -1, hand_boxes)
+                    matched_tracks.add(id(t))
+        for t in self._live:  # the held-object hypothesis on rows the object was not found
+            if id(t) not in matched_tracks and t.confirmed:
+                cb = t.carried_box()
+                if cb is not None:
+                    t.carried[row] = cb
         # a tentative track must be hit on consecutive updates, or it was noise
         self._live = [t for t in self._live if t.confirmed or id(t) in matched_tracks]
 
-    def _associate(self, row: int, tracks: list[_Track], boxes: np.ndarray) -> list[tuple[int, int]]:
+    def _add(self, t: _Track, row: int, box: np.ndarray, score: float, label: str | None, j: int,
+             hand_boxes: np.ndarray) -> None:
+        cfg = self.config
+        if t.rows and t.last_row < row and t.carried and t.found_at is not None:
+            rel = t.found_at
+            cb = t.carried.get(rel) if rel != row else t.carried_box()
+            if cb is not None:
+                t.carried_pred[row] = (rel, cb)
+        t.found_at = None
+        t.add(row, box, score, label, j)
+        if len(t.rows) >= cfg.min_hits:
+            t.confirmed = True
+        # the hand holding the object now: its displacement carries the object if it is lost next
+        t.anchor_hand = None
+        if len(hand_boxes) and cfg.hold_max_age > 0:
+            box = np.asarray(box, float)
+            near = _within_reach(box, hand_boxes, cfg.hold_reach)
+            moving = len(t.rows) > 1 and float(np.linalg.norm(t.velocity)) >= cfg.hold_motion * float(_diag(box))
+            cover = _cover(box, hand_boxes)
+            holds = near & ((cover >= cfg.hold_cover) | moving)
+            if holds.any():
+                k = int(np.argmax(np.where(holds, cover, -1.0)))
+                t.anchor_hand = hand_boxes[k].copy()
+                # the grip of a continuous hold (rows since the hand took it, within max_age)
+                t.grip = [g for g in t.grip if row - g[0] <= cfg.max_age]
+                t.grip.append((row, _centre(box) - _centre(t.anchor_hand)))
+        if t.anchor_hand is None:
+            t.grip = []
+        t.cur_hand = t.anchor_hand
+        t.cur_hand_row = row
+
+    @staticmethod
+    def _follow_hand(t: _Track, row: int, hand_boxes: np.ndarray) -> None:
+        """Move ``t.cur_hand`` to this row's hand box nearest to it, if within a plausible jump
+        (a hand moves at most about its own size per frame; gaps allow more, up to 3 sizes)."""
+        prev = t.cur_hand
+        d = np.linalg.norm(_centre(hand_boxes) - _centre(prev), axis=1)
+        gate = float(_diag(prev)) * min(3.0, 1.0 + (row - t.cur_hand_row))
+        k = int(np.argmin(d))
+        if d[k] <= gate:
+            t.cur_hand = hand_boxes[k].copy()
+            t.cur_hand_row = row
+
+    def _associate(self, row: int, tracks: list[_Track], boxes: np.ndarray, strict: bool = False,
+                   overlap_only: bool = False) -> list[tuple[int, int]]:
+        """Hungarian association of ``tracks`` and ``boxes``; a track is predicted both by its
+        velocity and, when a hand was at it, by that hand's displacement (the better one counts).
+        ``strict``: IoU with the carried box >= foreign_iou and areas within a factor of 2 only;
+        ``overlap_only``: no second (centroid distance) stage."""
         cfg = self.config
         if not tracks or len(boxes) == 0:
             return []
         pred = np.stack([t.predict(row, cfg.max_extrapolate) for t in tracks])
-        iou = iou_matrix(pred, boxes)
+        # the held-object hypothesis: where the hand carried it on the recent rows (it may have
+        # been put down on any of them and found only once the hand has left)
+        n_t, n_b = len(tracks), len(boxes)
+        iou_c = np.zeros((n_t, n_b))
+        dist_c = np.full((n_t, n_b), np.nan)
+        best_row = np.full((n_t, n_b), -1)
+        for i, t in enumerate(tracks):
+            cands = {r: b for r, b in t.carried.items() if r >= row - cfg.max_age}
+            if (cb := t.carried_box()) is not None:
+                cands[row] = cb
+            if not cands:
+                continue
+            rs = list(cands)
+            cb = np.stack([cands[r] for r in rs])
+            m = iou_matrix(cb, boxes)
+            d = np.linalg.norm(_centre(cb)[:, None] - _centre(boxes)[None], axis=2)
+            k = np.argmax(m, axis=0)
+            kd = np.argmin(d, axis=0)
+            iou_c[i] = m[k, np.arange(n_b)]
+            dist_c[i] = d[kd, np.arange(n_b)]
+            best_row[i] = np.where(iou_c[i] > 0, np.asarray(rs)[k], np.asarray(rs)[kd])
+
+        def done(pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+            for i, j in pairs:  # remember where a carried object was found: its release row
+                tracks[i].found_at = int(best_row[i, j]) if best_row[i, j] >= 0 else None
+            return pairs
+
+        ratio = np.maximum(_area(pred)[:, None], _area(boxes)[None]) / np.maximum(
+            np.minimum(_area(pred)[:, None], _area(boxes)[None]), 1e-9)
+        if strict:  # where the hand carried it, a similar size
+            cost = np.where((iou_c >= cfg.foreign_iou) & (ratio <= cfg.max_area_ratio), 1.0 - iou_c, _BIG)
+            r, c = linear_sum_assignment(cost)
+            return done([(int(i), int(j)) for i, j in zip(r, c) if cost[i, j] < _BIG])
+        iou_v = iou_matrix(pred, boxes)
+        iou = np.maximum(iou_v, iou_c)
+        # the velocity prediction wins ties: a found box that fits it needs no carried stretch
+        best_row = np.where(iou_v >= iou_c, -1, best_row)
         cost = np.where(iou >= cfg.iou_threshold, 1.0 - iou, _BIG)
         r, c = linear_sum_assignment(cost)
         pairs = [(int(i), int(j)) for i, j in zip(r, c) if cost[i, j] < _BIG]
         left_t = [i for i in range(len(tracks)) if i not in {p[0] for p in pairs}]
         left_d = [j for j in range(len(boxes)) if j not in {p[1] for p in pairs}]
-        if left_t and left_d:
+        if left_t and left_d and not overlap_only:
             pt, bd = pred[left_t], boxes[left_d]
-            dist = np.linalg.norm(_centre(pt)[:, None] - _centre(bd)[None], axis=2)
+            dist_v = np.linalg.norm(_centre(pt)[:, None] - _centre(bd)[None], axis=2)
+            dc = dist_c[np.ix_(left_t, left_d)]
+            dist = np.fmin(dist_v, dc)  # NaN (no carried box) -> the velocity prediction
+            br = best_row[np.ix_(left_t, left_d)]
+            best_row[np.ix_(left_t, left_d)] = np.where(dist_v <= np.nan_to_num(dc, nan=np.inf), -1, br)
             scale = 0.5 * (_diag(pt)[:, None] + _diag(bd)[None])
             rel = dist / np.maximum(scale, 1e-9)
-            ratio = np.maximum(_area(pt)[:, None], _area(bd)[None]) / np.maximum(
-                np.minimum(_area(pt)[:, None], _area(bd)[None]), 1e-9)
-            cost2 = np.where((rel <= cfg.max_centroid_dist) & (ratio <= cfg.max_area_ratio), rel, _BIG)
+            cost2 = np.where((rel <= cfg.max_centroid_dist) & (ratio[np.ix_(left_t, left_d)] <= cfg.max_area_ratio),
+                             rel, _BIG)
             r2, c2 = linear_sum_assignment(cost2)
             pairs += [(left_t[i], left_d[j]) for i, j in zip(r2, c2) if cost2[i, j] < _BIG]
-        return pairs
+        return done(pairs)
 
     def assignments(self) -> list[dict[int, int]]:
         """Per confirmed track (in order of birth): row -> index of its detection in the
-        :class:`Detections` passed to :meth:`update` for that row."""
+        :class:`Detections` passed to :meth:`update` for that row (-1: a ``foreign`` box)."""
         ts = sorted((t for t in self._done + self._live if t.confirmed), key=lambda t: t.serial)
         return [dict(zip(t.rows, t.det_index)) for t in ts]
 
@@ -352,17 +583,75 @@ class IoUTracker:
         done.sort(key=lambda t: (t.rows[0], t.serial))
         counters: dict[str, int] = {}
         out: dict[str, ObjectTrack] = {}
+        self.carried_frames = {}
         for t in done:
-            prefix = instance_name(t.group)
+            labels = [x for x in t.labels if x is not None]
+            label = max(set(labels), key=labels.count)
+            prefix = instance_name(label if t.classifier else t.group)
             counters[prefix] = counters.get(prefix, 0) + 1
             inst = f"{prefix}_{counters[prefix]}"
             box = np.full((n_rows, 4), np.nan)
             score = np.full(n_rows, np.nan)
             box[t.rows] = np.stack(t.boxes)
             score[t.rows] = t.scores
-            label = max(set(t.labels), key=t.labels.count)
+            self.carried_frames[inst] = _fill_carried(t, box, cfg)
             out[inst] = _finish_track(inst, label, box, score, cfg, frames)
         return out
+
+
+def _fill_carried(t: _Track, box: np.ndarray, cfg: TrackerConfig) -> int:
+    """Fill the rows between two detections of ``t`` where a hand carried it (in place).
+
+    Accepted when the object is found again near where the hand carried it (residual within
+    ``hold_residual`` of its diagonal; the residual is spread linearly over the stretch); else a
+    static fill when it is found where it was lost (a hand passed over it); else nothing. Carried
+    rows after the last detection are never used. Returns the rows filled.
+    """
+    if not t.carried:
+        return 0
+    n = 0
+    rows = t.rows
+    for a, b in zip(rows[:-1], rows[1:]):
+        inner = [r for r in range(a + 1, b) if r in t.carried]
+        if not inner:
+            continue
+        ba, bb = box[a], box[b]
+        diag = float(max(_diag(ba), _diag(bb)))
+        rel, pred = t.carried_pred.get(b, (None, None))
+        if pred is not None and np.linalg.norm(_centre(bb) - _centre(pred)) <= cfg.hold_residual * diag:
+            # carried with the hand up to the release row, then resting where it was found; the
+            # residual (the grip shifted, the box grew as the hand let go) spread over the carry
+            res = bb - pred
+            for r in inner:
+                box[r] = t.carried[r] + (r - a) / (rel - a) * res if r <= rel else bb
+            n += sum(1 for r in inner if r <= rel)
+        elif np.linalg.norm(_centre(bb) - _centre(ba)) <= cfg.hold_residual * diag:
+            for r in range(a + 1, b):
+                box[r] = ba + (r - a) / (b - a) * (bb - ba)
+            n += len(inner)
+    return n
+
+
+def _box_gap(b: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """Euclidean gap between box ``b`` and each of ``others`` (0 when they overlap)."""
+    dx = np.maximum(np.maximum(others[:, 0] - b[2], b[0] - others[:, 2]), 0.0)
+    dy = np.maximum(np.maximum(others[:, 1] - b[3], b[1] - others[:, 3]), 0.0)
+    return np.hypot(dx, dy)
+
+
+def _cover(b: np.ndarray, hand_boxes: np.ndarray) -> np.ndarray:
+    """(K,) fraction of object box ``b`` that each hand box covers."""
+    ix = np.clip(np.minimum(b[2], hand_boxes[:, 2]) - np.maximum(b[0], hand_boxes[:, 0]), 0, None)
+    iy = np.clip(np.minimum(b[3], hand_boxes[:, 3]) - np.maximum(b[1], hand_boxes[:, 1]), 0, None)
+    a = float(_area(b))
+    return ix * iy / a if a > 0 else np.zeros(len(hand_boxes))
+
+
+def _within_reach(b: np.ndarray, hand_boxes: np.ndarray, reach: float) -> np.ndarray:
+    """(K,) bool: hand box k is at object box ``b`` (gap <= reach x the object's diagonal)."""
+    if len(hand_boxes) == 0:
+        return np.zeros(0, bool)
+    return _box_gap(np.asarray(b, float), hand_boxes) <= reach * float(_diag(np.asarray(b, float)))
 
 
 def _drop_class_flicker(tracks: list[_Track], iou: float) -> list[_Track]:
@@ -373,7 +662,7 @@ def _drop_class_flicker(tracks: list[_Track], iou: float) -> list[_Track]:
         flicker = False
         for k in keep:
             # only a classifier's classes flicker; explicit groups (colour entries) are identities
-            if k.group == t.group or t.group not in t.labels or k.group not in k.labels:
+            if k.group == t.group or not t.classifier or not k.classifier:
                 continue
             kb = dict(zip(k.rows, k.boxes))
             same = [r for r in rows if r in kb and iou_matrix([rows[r]], [kb[r]])[0, 0] > iou]
@@ -444,13 +733,16 @@ def tracks_from_ids(per_frame: Sequence[Detections], *, frames: np.ndarray | Non
 class HandCandidate:
     """A hand seen in one frame. ``position``: (2,) px (the wrist); ``right``: the source's belief
     (0..1) that this is the person's *own right* hand (0.5: no idea); ``score``: 0..1 confidence;
-    ``box``: (4,) px or None."""
+    ``box``: (4,) px or None; ``roll``: hand landmarks' in-plane roll (deg, see
+    :class:`~pbd_bt.demo.HandTrack`) as the source fitted them — for the hand it *labelled*, so it
+    is kept only where that label agrees with the side the hand is assigned."""
 
     position: np.ndarray
     right: float = 0.5
     score: float = 1.0
     box: np.ndarray | None = None
     source: str = ""
+    roll: float | None = None
 
 
 @dataclass(frozen=True)
@@ -499,6 +791,12 @@ def dedupe_hands(cands: Sequence[HandCandidate], diag: float) -> list[HandCandid
     return out
 
 
+def _sure_side(t: _HandTracklet) -> float | None:
+    """1.0 / 0.0 when every candidate of the tracklet is certainly right / left, else None."""
+    vals = {c.right for c in t.cands}
+    return vals.pop() if len(vals) == 1 and next(iter(vals)) in (0.0, 1.0) else None
+
+
 def _link_hands(candidates: Sequence[Sequence[HandCandidate]], diag: float,
                 cfg: HandSideConfig) -> list[_HandTracklet]:
     live: list[_HandTracklet] = []
@@ -517,8 +815,13 @@ def _link_hands(candidates: Sequence[Sequence[HandCandidate]], diag: float,
             for i, t in enumerate(live):
                 dt = row - t.rows[-1]
                 gate = cfg.max_jump * diag * min(dt, 3)
+                sure = _sure_side(t)
                 for j, c in enumerate(cands):
                     d = float(np.linalg.norm(np.asarray(c.position) - t.last().position))
+                    # a source that is certain (a glove's colour) is never out-voted: the other
+                    # glove passing close by is another hand, not a flip of this one's label
+                    if sure is not None and c.right in (0.0, 1.0) and c.right != sure:
+                        continue
                     if d <= gate:
                         cost[i, j] = d / gate + cfg.label_weight * abs(c.right - t.right_mean())
             r, cidx = linear_sum_assignment(cost)
@@ -599,16 +902,23 @@ def assign_hand_sides(candidates: Sequence[Sequence[HandCandidate]], *,
             continue
         pos = np.full((F, 2), np.nan)
         box = np.full((F, 4), np.nan)
-        has_box = False
+        roll = np.full(F, np.nan)
+        has_box = has_roll = False
         for r, c in rows.items():
             pos[r] = c.position
             if c.box is not None:
                 box[r] = c.box
                 has_box = True
+            if c.roll is not None:
+                has_roll = True
+                # a hand model fits its landmarks to the hand it believes it sees: where its label
+                # is the other side, index and little finger are swapped and the roll is meaningless
+                if (c.right > 0.5) == (side == "right") and c.right != 0.5:
+                    roll[r] = c.roll
         pos, _ = fill_gaps(pos, cfg.max_gap, t_axis)
         if has_box:
             box, _ = fill_gaps(box, cfg.max_gap, t_axis)
-        hands[side] = HandTrack(side, pos, box if has_box else None)
+        hands[side] = HandTrack(side, pos, box if has_box else None, roll if has_roll else None)
     stats = {"frames_per_side": {s: len(side_rows[s]) for s in ("left", "right")},
              "tracklets": len(tracklets), "relabelled": relabelled, "dropped": dropped, "duplicates": n_dupes}
     return hands, stats

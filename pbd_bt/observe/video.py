@@ -8,8 +8,13 @@ Per frame:
   found no hand (``pose="fallback"``); left/right by :func:`~pbd_bt.observe.tracker.assign_hand_sides`;
 * objects — the object detector (default YOLOX-Nano, COCO) on every ``detect_every``-th frame
   (default 2; the tracker interpolates the frames between), in a worker thread while the hand
-  model runs; classes the ontology does not know are dropped (and
-  ``person``); detections are tracked by :class:`~pbd_bt.observe.tracker.IoUTracker`;
+  model runs; classes the ontology does not know never make a track (nor ``person``); detections
+  are tracked by :class:`~pbd_bt.observe.tracker.IoUTracker` with the frame's hand boxes (boxes
+  above ``conf`` start tracks; weaker ones near a hand, and boxes of any other class where a hand
+  carried a tracked object, only continue them); ``meta["hand_carried_frames"]`` counts the frames
+  whose box was inferred from the hand carrying the object;
+* hand roll — the in-plane angle of the knuckle axis from the hand landmarks
+  (:attr:`~pbd_bt.demo.HandTrack.roll`), rotation evidence for C10 when a held object is turned over;
 * the table region ``T`` is a ``dining table`` box seen in the first second, when there is one.
 
 Bad input raises :class:`~pbd_bt.errors.InputError` naming the file: a file OpenCV cannot open, a
@@ -23,7 +28,7 @@ import re
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -156,6 +161,12 @@ def make_class_filter(mode: str) -> tuple[Callable[[str], bool], str]:
     return keep, "classes the ontology resolves"
 
 
+def detector_conf(cfg: PerceptionConfig) -> float:
+    """The detector's own score threshold: low enough for the tracker's hand-conditioned boxes."""
+    low = cfg.tracker.hand_score_threshold
+    return cfg.conf if low is None else min(cfg.conf, low)
+
+
 def _merge_pose(hands: list[HandCandidate], pose: list[HandCandidate], diag: float) -> list[HandCandidate]:
     """Add pose wrists that are not already a hand the hand model found (same wrist within 8 %)."""
     out = list(hands)
@@ -197,12 +208,15 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     elif detector is not None:
         det = detector
     else:
-        det = make_detector(cfg.detector, classes=cfg.classes, layout=cfg.layout, conf=cfg.conf,
+        det = make_detector(cfg.detector, classes=cfg.classes, layout=cfg.layout, conf=detector_conf(cfg),
                             nms_iou=cfg.nms_iou, threads=cfg.threads)
     keep, filter_desc = (lambda label: True), "none"
-    if det is not None and getattr(det, "name", "").startswith("onnx:"):
+    classifier = det is not None and getattr(det, "name", "").startswith("onnx:")
+    if classifier:
         keep, filter_desc = make_class_filter(cfg.class_filter)
-    tracker = IoUTracker(cfg.tracker)
+    # boxes above cfg.conf start and extend tracks; weaker ones (down to the tracker's
+    # hand_score_threshold) only extend a track where a hand is at the object
+    tracker = IoUTracker(replace(cfg.tracker, score_threshold=cfg.conf))
     candidates: list[list[HandCandidate]] = []
     timing = {"decode": 0.0, "hands": 0.0, "pose": 0.0, "detect": 0.0}
     n_hand_frames = n_pose_frames = n_det_frames = 0
@@ -247,10 +261,15 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
                 timing["detect"] += dt
                 n_det_frames += 1
                 ok = [i for i, label in enumerate(d.labels) if keep(label)]
+                other = [i for i, label in enumerate(d.labels) if i not in ok and label.strip().lower() != "person"]
                 for i, label in enumerate(d.labels):
-                    if i not in ok:
+                    if i not in ok and d.scores[i] >= cfg.conf:
                         dropped_labels[label] = dropped_labels.get(label, 0) + 1
-                tracker.update(row, d.select(ok))
+                hand_boxes = [c.box for c in cands if c.box is not None]
+                # classes the ontology does not know never make a track, but where a hand carries
+                # a tracked object, a box of any class at its place and size is that object again
+                tracker.update(row, d.select(ok), hands=np.array(hand_boxes).reshape(-1, 4),
+                               foreign=d.select(other) if classifier else None)
             row += 1
             bar.update(1)
     finally:
@@ -274,16 +293,18 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     frames = np.asarray(src.indices[:n]) if src.indices else np.arange(n)
     hside = cfg.hand_sides
     if cfg.hand_every > 1 and hside.max_gap < cfg.hand_every - 1:
-        from dataclasses import replace
         hside = replace(hside, max_gap=cfg.hand_every - 1)
     hands, hstats = assign_hand_sides(candidates, image_size=(W, H), frames=frames, config=hside)
     objects = tracker.tracks(n, frames)
+    carried = {k: v for k, v in tracker.carried_frames.items() if v and k in objects}
     table = table_from_objects(objects, n_first=max(1, int(round(fps))))
     meta.update({
         "backends": {"hands": getattr(hb, "name", None), "pose": getattr(pose, "name", None) if pose else None,
                      "detector": getattr(det, "name", None)},
         "class_filter": filter_desc,
         "dropped_classes": dropped_labels,
+        #: frames per object whose box was inferred from the hand carrying it (score null there)
+        "hand_carried_frames": carried,
         "frames_with_hand_candidates": n_hand_frames,
         "hand_fraction": round(n_hand_frames / n, 4),
         "pose_frames": n_pose_frames,

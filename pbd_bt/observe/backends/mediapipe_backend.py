@@ -28,6 +28,17 @@ BLAZEPOSE_TO_COCO18: tuple[tuple[int, ...], ...] = (
 POSE_LEFT_WRIST, POSE_RIGHT_WRIST = 15, 16
 
 
+#: hand landmarks: index-finger and little-finger knuckles (MCP joints)
+INDEX_MCP, PINKY_MCP = 5, 17
+
+
+def hand_roll(landmarks: np.ndarray) -> float:
+    """In-plane roll of a hand (deg, counter-clockwise with image up = +90): the angle of the
+    axis from the index to the little-finger knuckle. ``landmarks``: (21, >=2) px."""
+    v = np.asarray(landmarks, float)[INDEX_MCP, :2] - np.asarray(landmarks, float)[PINKY_MCP, :2]
+    return float(np.degrees(np.arctan2(-v[1], v[0])))
+
+
 def blazepose_to_coco18(landmarks: np.ndarray) -> np.ndarray:
     """(33, 3) ``[x, y, visibility]`` -> (18, 3) in the OpenPose COCO-18 order (RWrist = 4, LWrist = 7)."""
     lm = np.asarray(landmarks, float)
@@ -83,7 +94,7 @@ class MediaPipeHands:
             says_right = (label == "Right") if self.mirrored else (label == "Left")
             right = score if says_right else 1.0 - score
             box = np.concatenate([pts[:, :2].min(0), pts[:, :2].max(0)])
-            out.append(HandCandidate(pts[0, :2].copy(), right, score, box, "mediapipe-hands"))
+            out.append(HandCandidate(pts[0, :2].copy(), right, score, box, "mediapipe-hands", hand_roll(pts)))
         return out
 
     def close(self) -> None:
