@@ -30,7 +30,7 @@ from .demo import Demonstration
 from .errors import InputError
 from .params import Params
 from .resources import package_data
-from .scene import SceneAnalysis, analyse_scene, vertical_split
+from .scene import SceneAnalysis, analyse_scene
 from .yamlutil import load_yaml
 
 DEFS_FORMAT = "pbd_bt.action_defs/1"
@@ -366,6 +366,22 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
                   tuple(cons)), None
 
 
+def _opening_distance(fd: FrameData, obj: str, target: str, sel: np.ndarray) -> float:
+    """Mean distance from ``obj``'s centroid to the centre of the top face of ``target``'s box
+    (``up`` decides which face is the top) over the frames ``sel``; inf without data."""
+    box = fd.boxes[target][sel]
+    d = box.shape[-1] // 2
+    lo, hi = box[..., :d], box[..., d:]
+    up = np.asarray(fd.scene.up, float)
+    opening = (lo + hi) / 2.0
+    top = np.where(up > 0, hi, lo)  # the face furthest along up
+    axis = int(np.argmax(np.abs(up)))
+    opening[..., axis] = top[..., axis]
+    diff = fd.centroids[obj][sel] - opening
+    ok = np.isfinite(diff).all(axis=1)
+    return float(np.linalg.norm(diff[ok], axis=1).mean()) if ok.any() else float("inf")
+
+
 def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episode]) -> list[Action]:
     s, e = ep.start, ep.end
     targets = [None] if d.target is None else [
@@ -411,15 +427,13 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
         frames = sum(x.end_frame - x.start_frame + 1 for x in acts)
         if not frames:
             continue
-        # equal evidence for two targets (both under the spout): the one closest beneath the
-        # object wins (mean horizontal centroid distance over the action), not the track order
+        # equal evidence for two targets (both under the spout, e.g. a pot in front of a bowl
+        # in the image): the target whose opening is closest to the object wins, not the track
+        # order. The opening is the centre of the top face of the target's box (in 2D the top
+        # edge, so a pot in front, whose top edge lies lower in the image, loses to the bowl the
+        # cup is held over); mean distance over the action's frames.
         sel = np.concatenate([np.arange(x.start_frame, x.end_frame + 1) for x in acts])
-        if p is not None:
-            _, xo = vertical_split(fd.centroids[ep.obj][sel], fd.scene.up)
-            _, xp = vertical_split(fd.centroids[p][sel], fd.scene.up)
-            dist = float(np.nanmean(np.linalg.norm(xo - xp, axis=1))) if np.isfinite(xo - xp).any() else np.inf
-        else:
-            dist = 0.0
+        dist = _opening_distance(fd, ep.obj, p, sel) if p is not None else 0.0
         key = (frames, -dist)
         if key > best_key or not best:
             best, best_key = acts, key

@@ -156,6 +156,30 @@ def test_two_pour_targets_with_equal_evidence_the_closest_wins_not_track_order(o
     assert len(targets) == 1
 
 
+def test_pour_tie_goes_to_the_target_whose_opening_is_below_not_to_one_in_front(ontology):
+    # 2D: a pot in front of the bowl (lower in the image, centred under the cup) is "above"-
+    # compatible for the same frames as the bowl the cup is held over. The horizontal centroid
+    # distance would pick the pot; the distance to the target's opening (top edge) picks the bowl
+    from pbd_bt.demo import ObjectTrack
+    demo, gt = make_demo(Script())
+    b = demo.objects["bowl_1"]
+    pour = next(a for a in gt if a.action == "pour")
+    cup = next(k for k in demo.objects if k != "bowl_1")
+    c = demo.objects[cup].box[pour.start_frame:pour.end_frame + 1]
+    cx = float(np.nanmean((c[:, 0] + c[:, 2]) / 2))
+    w, h = b.box[0, 2] - b.box[0, 0], b.box[0, 3] - b.box[0, 1]
+    dx = cx - (b.box[0, 0] + b.box[0, 2]) / 2
+    assert abs(dx) > 0.1 * w  # the cup is not centred over the bowl: the pot is closer sideways
+    pot = ObjectTrack("pot_1", "pot", b.box + np.array([dx - 0.3 * w, 0.6 * h, dx + 0.3 * w, 0.6 * h]))
+    alone = {k: v for k, v in demo.objects.items() if k != "bowl_1"} | {"pot_1": pot}
+    p_alone = [a for a in recognise(demo.with_(objects=alone), ontology).sequence.actions if a.action == "pour"]
+    assert [a.target for a in p_alone] == ["pot_1"]  # on its own the pot passes the pour constraints
+    for objs in ({"pot_1": pot, **demo.objects}, {**demo.objects, "pot_1": pot}):
+        pours = [a for a in recognise(demo.with_(objects=objs), ontology).sequence.actions if a.action == "pour"]
+        assert [a.target for a in pours] == ["bowl_1"]
+        assert (pours[0].start_frame, pours[0].end_frame) == (p_alone[0].start_frame, p_alone[0].end_frame)
+
+
 def test_descriptive_truth_names_match_through_a_one_to_one_object_mapping(ontology):
     # real clips are labelled "can", "mug": a COCO detector names both "cup". Each labelled
     # object stands for one recognised instance, within an ontology category

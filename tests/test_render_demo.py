@@ -272,3 +272,22 @@ def test_bundled_demo_is_recognised_as_its_truth():
     cmp = compare_sequences(rec.sequence.actions, truth, load_scene(PLANT).object_names())
     assert cmp["equal"] and cmp["hands_equal"], cmp
     assert [a.name for a in rec.sequence.activities] == ["watering_plant"]
+
+
+@pytest.mark.slow
+def test_evaluate_rendered_compiles_and_runs_the_recognised_sequence(tmp_path):
+    # the simulation step of evaluate-rendered: the recognised sequence of the bundled rendered
+    # demonstration, compiled for its scene and executed by the Panda
+    from pbd_bt.ontology import Ontology
+    from pbd_bt.recognise import recognise
+    from pbd_bt.sim.render_demo import _compile_and_run, observe_rendered
+    from pbd_bt.trees import load_tree
+    video, _, colour_p = _bundled()
+    onto = Ontology.load()
+    rec = recognise(observe_rendered(video, colour_p), onto)
+    row = _compile_and_run(rec.sequence, PLANT, "watering_plant", 1, onto, tmp_path)
+    assert row["robot_success"] is True and row["robot_failure"] is None, row
+    spec = load_tree(row["tree"])
+    assert spec.name.startswith("watering_plant")
+    report = json.loads(open(row["sim_report"]).read())
+    assert report["success"] is True and report["particles_transferred"] > 0

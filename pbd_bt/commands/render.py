@@ -9,8 +9,9 @@ evaluate-rendered renders N randomised demonstrations of a paper scenario (seeds
 ``--first-seed``), observes each with its colour config, recognises, and reports the fraction
 whose (action, object, target) sequence equals the ground truth; ``--report`` writes the details
 (per run: recognised and true sequences, the recogniser's episodes and rejections, the
-recognition on the renderer's true tracks, colour-config checks). Exit code 1 when the fraction
-is below ``--min-fraction``.
+recognition on the renderer's true tracks, colour-config checks). Each recognised sequence is then
+compiled into a tree grounded in the same scene and run by the simulated Panda with the same seed
+(``--no-sim`` skips this). Exit code 1 when either fraction is below ``--min-fraction``.
 """
 
 from __future__ import annotations
@@ -72,18 +73,24 @@ def cmd_evaluate_rendered(args) -> int:
     seeds = list(range(first, first + args.seeds))
     out = Path(args.out)
     res = evaluate_rendered(args.scenario, seeds, out, fps=args.fps, progress=not args.no_progress,
-                            keep_videos=not args.no_keep)
+                            keep_videos=not args.no_keep, simulate=not args.no_sim)
     print(f"\n{args.scenario}: {res['equal']} of {res['n']} rendered demonstrations recognised as their "
           f"ground truth (action, object, target in order): {100 * res['fraction_equal']:.0f} %")
     print(f"   with the hands too: {100 * res['fraction_equal_with_hands']:.0f} %; on the renderer's true "
           f"tracks (perception bypassed): {100 * res['fraction_equal_on_true_tracks']:.0f} %")
+    if "robot_success" in res:
+        print(f"   compiled tree executed by the simulated Panda: {res['robot_success']} of {res['n']} succeeded "
+              f"({100 * res['fraction_robot_success']:.0f} %)")
     for line in margin_summary(res):
         print("   " + line)
     report = Path(args.report) if args.report else out / f"{args.scenario}.evaluate.json"
     from ..fileio import write_json_atomic
     write_json_atomic(report, res)
     print(f"   details: {report}")
-    return 0 if res["fraction_equal"] >= args.min_fraction else 1
+    ok = res["fraction_equal"] >= args.min_fraction
+    if "robot_success" in res:
+        ok = ok and res["fraction_robot_success"] >= args.min_fraction
+    return 0 if ok else 1
 
 
 def margin_summary(res: dict) -> list[str]:
@@ -137,6 +144,8 @@ def register(sub) -> None:
     e.add_argument("--fps", type=float, help="frame rate (default: the script's)")
     e.add_argument("--min-fraction", type=float, default=0.95, help="exit 1 below this fraction (default 0.95)")
     e.add_argument("--no-keep", action="store_true", help="delete each video after it is evaluated")
+    e.add_argument("--no-sim", action="store_true",
+                   help="recognition only: do not compile the recognised sequence and run it in simulation")
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=cmd_evaluate_rendered)
 

@@ -1075,10 +1075,39 @@ def pour_margins(rec, truth: Sequence[dict], scene_names: Sequence[str]) -> list
     return out
 
 
+def _compile_and_run(sequence: Any, scene: Path, scenario: str, seed: int, onto: Any,
+                     out_dir: Path) -> dict[str, Any]:
+    """Compile a recognised sequence grounded in ``scene`` and run it there (seed ``seed``)."""
+    from ..compile import compile_actions
+    from ..errors import PbdBtError
+    from ..grounding import load_scene_objects
+    from ..trees import save_tree
+    from .runner import run_tree_file
+    tree_path = out_dir / f"{scenario}_seed{seed}.tree.yaml"
+    t = time.perf_counter()
+    try:
+        res = compile_actions(sequence, scene_objects=load_scene_objects(scene), ontology=onto, name=scenario,
+                              scene=Path(scene).stem)
+    except PbdBtError as e:  # nothing recognised that this scene can ground: the robot has no program
+        return {"robot_success": False, "robot_failure": f"compile: {e}", "tree": None}
+    save_tree(res.spec, tree_path)
+    report_path = out_dir / f"{scenario}_seed{seed}.report.json"
+    report = run_tree_file(tree_path, scene, seed=seed, report_path=report_path)
+    failure = None
+    if not report.success:
+        bad = [leaf for leaf in report.leaves if leaf.get("status") == "failure"]
+        failure = (f"{bad[-1].get('name')}: {bad[-1].get('reason')}" if bad else "tree failed")
+    return {"robot_success": bool(report.success), "robot_failure": failure, "tree": str(tree_path),
+            "sim_report": str(report_path), "compile_run_s": round(time.perf_counter() - t, 1)}
+
+
 def evaluate_rendered(scenario: str, seeds: Sequence[int], out_dir: str | Path, *, fps: float | None = None,
-                      progress: bool = True, keep_videos: bool = True, log=print) -> dict[str, Any]:
+                      progress: bool = True, keep_videos: bool = True, simulate: bool = True,
+                      log=print) -> dict[str, Any]:
     """Render, observe and recognise one randomised demonstration per seed; compare the
-    recognised (action, object, target) sequence with the ground truth."""
+    recognised (action, object, target) sequence with the ground truth. With ``simulate``, the
+    recognised sequence is then compiled into a tree grounded in the same scene and executed by the
+    simulated Panda (same seed), and the robot's success is recorded per seed."""
     from ..ontology import Ontology
     from ..recognise import recognise
     scene, script_path = scenario_files(scenario)
@@ -1109,19 +1138,29 @@ def evaluate_rendered(scenario: str, seeds: Sequence[int], out_dir: str | Path, 
         row["pour_margins"] = pour_margins(rec, truth, names)
         if not cmp["equal"]:
             row["diagnosis"] = diagnose(rec, demo)
+        if simulate:
+            row.update(_compile_and_run(rec.sequence, scene, scenario, int(seed), onto, out_dir))
         if not cmp_gt["equal"]:
             row["diagnosis_true_tracks"] = {"recognised": cmp_gt["recognised"], **diagnose(gt_rec, res.gt)}
         rows.append(row)
+        robot = ""
+        if simulate:
+            robot = f"; robot {'SUCCESS' if row['robot_success'] else 'FAILURE'}" + (
+                f" ({row['robot_failure']})" if row.get("robot_failure") else "")
         log(f"seed {seed}: {'EQUAL' if cmp['equal'] else 'DIFFERENT'}  "
             f"(true tracks: {'equal' if cmp_gt['equal'] else 'different'}; render {t1 - t0:.0f} s, "
-            f"observe+recognise {t2 - t1:.0f} s)")
+            f"observe+recognise {t2 - t1:.0f} s{robot})")
         if not cmp["equal"]:
             log(f"   recognised: {cmp['recognised']}\n   truth:      {cmp['truth']}")
         if not keep_videos:
             for p in (video, res.truth, res.colour):
                 Path(p).unlink(missing_ok=True)
     n_eq = sum(r["equal"] for r in rows)
-    return {"scenario": scenario, "scene": str(scene), "script": str(script_path), "seeds": [int(s) for s in seeds],
+    sim = {}
+    if simulate and rows:
+        n_ok = sum(bool(r["robot_success"]) for r in rows)
+        sim = {"robot_success": n_ok, "fraction_robot_success": n_ok / len(rows)}
+    return {**sim, "scenario": scenario, "scene": str(scene), "script": str(script_path), "seeds": [int(s) for s in seeds],
             "n": len(rows), "equal": n_eq, "fraction_equal": n_eq / len(rows) if rows else 0.0,
             "fraction_equal_with_hands": sum(r["hands_equal"] for r in rows) / len(rows) if rows else 0.0,
             "fraction_equal_on_true_tracks": sum(r["equal_on_true_tracks"] for r in rows) / len(rows) if rows else 0.0,
