@@ -216,6 +216,8 @@ class MockWorld:
         hand = p.get("hand", "right")
         obj = p.get("object")
         if skill == "grasp":
+            if self.held.get(hand) == obj:
+                return None  # idempotent: already holding it
             if self.held.get(hand) is not None:
                 return FailureReason.PRECONDITION, f"{hand} hand already holds {self.held[hand]!r}"
             if obj in self.held.values():
@@ -230,6 +232,8 @@ class MockWorld:
         hand = p.get("hand", "right")
         obj = p.get("object")
         if job.skill == "grasp":
+            if self.held.get(hand) == obj:
+                return f"already holding {obj!r} in the {hand} hand"
             self.held[hand] = obj
             self.picked_from[obj] = self.placed.pop(obj, "start")
             return f"holding {obj!r} in the {hand} hand"

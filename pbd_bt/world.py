@@ -23,6 +23,7 @@ class FailureReason(str, enum.Enum):
     """Why a skill failed; written to the blackboard so retries and fallbacks can act on it."""
 
     OBJECT_MISSING = "object_missing"      # the named object is not in the scene
+    OBJECT_LOST = "object_lost"            # the object left the workspace (e.g. fell off the table)
     PRECONDITION = "precondition"          # e.g. pour while not holding the source
     NO_IK = "no_ik"                        # no inverse-kinematics solution for the goal pose
     NO_PATH = "no_path"                    # the planner found no collision-free path

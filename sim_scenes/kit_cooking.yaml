@@ -5,6 +5,8 @@ description: |
   names the recordings use (bottle_1, bowl_1, whisk_1, cup_1, cereals_1).
   Task (as demonstrated): pour cereals_1 and bottle_1 (milk) into bowl_1, stir with whisk_1;
   cup_1 holds water. Every object can be grasped (the whisk from above, at its handle).
+  The bottle (20 cm, a conical shoulder, a 3.6 cm neck) holds milk as 6 mm spheres: the neck is
+  three of them wide (8 mm ones, barely two, jam in it like gravel in a funnel).
   Randomisation (per seed): every object's position ±2 cm in x and y, yaw ±10 degrees.
   Success (each pour): at least 60 % of the source's particles end inside the target.
 physics:
@@ -28,7 +30,7 @@ build:
       mass: 0.2
       friction: 0.9
       colour: [0.6, 0.85, 0.95]
-      contents: {kind: milk, count: 30, radius: 0.008}
+      contents: {kind: milk, count: 30, radius: 0.006}
     cereals_1:
       class: Cereals
       shape: box_container

@@ -21,12 +21,14 @@ class Grasp(Skill):
         lifts the object by ``lift_height`` m. The world remembers where the object was picked
         from, so ``place`` can put it back (``location: original``).
     Preconditions
-        ``object`` is in the scene and affords ``pick``; ``hand`` is empty; no other hand holds
-        ``object``.
+        ``object`` is in the scene and affords ``pick``; ``hand`` is empty or already holds
+        ``object`` (then the grasp succeeds at once: grasping is idempotent); no other hand
+        holds ``object``.
     Success condition
         ``world.held_object(hand) == object`` after the lift.
     Failure reasons
-        ``object_missing`` (no such object), ``precondition`` (hand busy, object held elsewhere),
+        ``object_missing`` (no such object), ``object_lost`` (it fell off the table, out of
+        reach for good), ``precondition`` (hand busy, object held elsewhere),
         ``no_ik`` / ``no_path`` (unreachable), ``grasp_failed`` (gripper closed on nothing),
         ``grasp_lost`` (object slipped while lifting).
     """
@@ -40,7 +42,7 @@ class Grasp(Skill):
         Port("lift_height", float, default=0.10, unit="m", minimum=0.0, maximum=1.0,
              description="how far to lift the object after closing the gripper"),
     )
-    failure_reasons = (FailureReason.OBJECT_MISSING, FailureReason.PRECONDITION,
+    failure_reasons = (FailureReason.OBJECT_MISSING, FailureReason.OBJECT_LOST, FailureReason.PRECONDITION,
                        FailureReason.NO_IK, FailureReason.NO_PATH,
                        FailureReason.GRASP_FAILED, FailureReason.GRASP_LOST)
 
@@ -51,6 +53,10 @@ class Grasp(Skill):
             return problem
         hand, obj = params["hand"], params["object"]
         held = world.held_object(hand)
+        if held == obj:
+            # Idempotent: the world's job succeeds at once (a recovery branch that grasps
+            # "again" after a failure that did not drop the object goes straight on).
+            return None
         if held is not None:
             return FailureReason.PRECONDITION, f"{hand} hand already holds {held!r}"
         for other in ("left", "right"):

@@ -146,6 +146,70 @@ def test_kit_whisk_top_grasp_and_place_next_to():
     assert res.status is JobStatus.SUCCESS, res.message
 
 
+def test_grasp_of_the_held_object_is_idempotent():
+    w = world("kit_cooking.yaml", 1)
+    res = run_job(w, "grasp", object="bottle_1")
+    assert res.status is JobStatus.SUCCESS, res.message
+    pose = w.env.object_pose("bottle_1").p
+    # Expect: grasping what the hand holds succeeds at once (the recovery branch's regrasp)
+    steps = w.env.steps
+    res = run_job(w, "grasp", object="bottle_1")
+    assert res.status is JobStatus.SUCCESS and "already holding" in res.message
+    assert w.env.steps == steps and w.held_object() == "bottle_1"
+    assert abs(w.env.object_pose("bottle_1").p[2] - pose[2]) < 0.005
+    # Expect: grasping another object while holding one is still a precondition failure
+    res = run_job(w, "grasp", object="cup_1")
+    assert res.reason is FailureReason.PRECONDITION and w.held_object() == "bottle_1"
+
+
+def test_pour_poses_of_a_tall_bottle_clear_the_table_and_the_bowl():
+    """The 20 cm bottle held low: at every tilt its hull and the hand stay above the table and
+    above the bowl's rim (the lip rises as much as needed), and it tilts past its shoulder."""
+    import math
+
+    import numpy as np
+
+    from pbd_bt.sim.geometry import Pose, make_geometry
+    from pbd_bt.sim.pouring import WALL_CLEARANCE, drain_tilt, hull_points, pour_poses
+    from pbd_bt.sim.world import gripper_points
+
+    bottle = make_geometry("bottle", {"radius": 0.034, "height": 0.20, "neck_radius": 0.024, "neck": 0.035})
+    bowl = make_geometry("bowl", {"radius": 0.085, "height": 0.065})
+    tilt = drain_tilt(bottle, 0.5)
+    assert math.radians(140) < tilt < math.radians(160)  # past the shoulder's slope + friction angle
+    bowl_pose = Pose.from_pq([0.1, 0.0, 0.0])
+    # A side grasp at the body's middle, approaching along the bottle's +x.
+    tcp_in_obj = Pose.from_pq([-0.01, 0, bottle.grasps[0].center[2]], [0.5, 0.5, 0.5, 0.5])
+    hand = gripper_points(tcp_in_obj.inv())
+    for a in (math.pi, 0.75 * math.pi, -0.75 * math.pi):
+        geo = pour_poses(bottle, Pose.from_pq([-0.2, -0.2, 0.1]), bowl, bowl_pose, np.array([1.0, 0, 0]), a,
+                         tilt, carried_points=hand)
+        for p in geo.poses:
+            pts = p.apply(np.vstack([hull_points(bottle), hand]))
+            assert pts[:, 2].min() > 0.01  # above the table
+            rho = np.linalg.norm(pts[:, :2] - [0.1, 0.0], axis=1)
+            over_rim = (rho > 0.06) & (rho < 0.095)
+            assert (pts[over_rim, 2] > 0.065 + WALL_CLEARANCE - 1e-6).all()
+        assert abs(geo.thetas[-1] - tilt) < 1e-9
+
+
+def test_kit_take_0_tree_runs_in_the_kit_scene(tmp_path):
+    """The tree compiled from the real KIT dev take 0 (whisk, bottle, bowl) in the matching scene:
+    every step succeeds and the bottle's milk ends in the bowl."""
+    from pbd_bt.sim.runner import run_tree_file
+
+    rep = run_tree_file(REPO / "trees" / "kit_cooking_take_0.yaml", SCENES / "kit_cooking.yaml", seed=0,
+                        report_path=tmp_path / "k.json")
+    assert rep.success, rep.summary()
+    pour = [j for j in rep.jobs if j["skill"] == "pour"]
+    assert [j["status"] for j in pour] == ["success"]
+    n0 = pour[0]["metrics"]["particles_in_source_before"]
+    assert rep.particles_transferred >= 0.6 * n0
+    data = json.loads((tmp_path / "k.json").read_text())
+    assert data["world_state"]["particles"]["bottle_1"].get("bowl_1", 0) >= 0.6 * n0
+    assert data["world_state"]["held"] is None  # the bottle and the whisk were put back
+
+
 # ---------------------------------------------------------------------------------------- runner
 
 

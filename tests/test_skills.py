@@ -381,6 +381,25 @@ def test_precondition_failures_are_typed(skill, params, held, reason):
     assert world.started == []  # the skill checked the world itself
 
 
+def test_grasp_of_the_object_already_held_succeeds_at_once():
+    # Expect: a grasp of the object the hand holds succeeds (idempotent), the hand keeps it
+    world = MockWorld(OBJECTS, ticks_per_job=1, held={"right": "watering_can"})
+    node = REGISTRY.get("grasp")("regrasp", {"object": "watering_can"})
+    tree = setup_tree(node, world)
+    world.tick()
+    tree.tick()
+    assert node.status == S.SUCCESS, node.attempts[-1].message
+    assert world.held["right"] == "watering_can"
+    # Expect: while holding a different object, the grasp still fails its precondition
+    world = MockWorld(OBJECTS, ticks_per_job=1, held={"right": "watering_can"})
+    node = REGISTRY.get("grasp")("other", {"object": "plant"})
+    tree = setup_tree(node, world)
+    world.tick()
+    tree.tick()
+    assert node.status == S.FAILURE and node.attempts[-1].reason is FailureReason.PRECONDITION
+    assert world.started == []
+
+
 def test_blackboard_references_are_resolved_when_the_skill_starts():
     world = MockWorld(OBJECTS, ticks_per_job=1, held={"right": "watering_can"})
     pour = REGISTRY.get("pour")("pour", {"object": "watering_can", "target": "{dest}",

@@ -405,8 +405,14 @@ def test_hand_roll_kept_only_where_the_label_agrees_with_the_side():
 def test_certain_gloves_never_link_across_sides():
     # a right glove seen on frames 0-9, then a left glove right there on frames 10-19 (the
     # right one left the view): a colour detector's sides are certain, so this is the other hand
-    cands = [[HandCandidate(np.array([100.0, 200.0]), 1.0, 1.0, None, "colour")] for _ in range(10)]
-    cands += [[HandCandidate(np.array([104.0, 200.0]), 0.0, 1.0, None, "colour")] for _ in range(10)]
+    cands = [[HandCandidate(np.array([100.0, 200.0]), 1.0, 1.0, None, "colour", side_certain=True)]
+             for _ in range(10)]
+    cands += [[HandCandidate(np.array([104.0, 200.0]), 0.0, 1.0, None, "colour", side_certain=True)]
+              for _ in range(10)]
     hands, stats = assign_hand_sides(cands, image_size=(640, 480))
     assert hands["right"].present()[:10].all() and not hands["right"].present()[10 + 5:].any()
     assert hands["left"].present()[10:].all() and stats["relabelled"] == 0
+    # the same labels from a model (OpenPose, mediapipe) can flip: then they are one hand
+    model = [[HandCandidate(c[0].position, c[0].right, 1.0, None, "openpose")] for c in cands]
+    hands, stats = assign_hand_sides(model, image_size=(640, 480))
+    assert stats["relabelled"] > 0

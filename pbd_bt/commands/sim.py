@@ -66,6 +66,13 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
         lo, hi = wilson_interval(rec, len(hit))
         print(f"fault {args.inject}: injected in {len(hit)}/{len(ev.runs)} runs; recovered {rec}/{len(hit)}"
               f" ({(rec / len(hit) if hit else 0):.0%}, 95% Wilson CI {lo:.0%}-{hi:.0%})")
+        landed: dict[str, list[int]] = {}
+        for r in hit:
+            if r["fault"].get("landed"):
+                landed.setdefault(r["fault"]["landed"], [0, 0])[0] += 1
+                landed[r["fault"]["landed"]][1] += int(r["success"])
+        if landed:
+            print("  landed: " + ", ".join(f"{k} {n} (recovered {ok})" for k, (n, ok) in sorted(landed.items())))
     for run in ev.runs:
         if not run["success"]:
             print(f"  seed {run['seed']}: {run['status']} at {run['failed_leaf']}: "

@@ -36,6 +36,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--scene", metavar="SCENE",
                    help="run in the simulator with this scene file (sim_scenes/*.yaml)")
     p.add_argument("--video", metavar="MP4", help="simulation: also render the run to a video")
+    p.add_argument("--remove", action="append", default=[], metavar="OBJECT",
+                   help="simulation: leave OBJECT out of the scene (repeatable); objects of the tree "
+                        "the scene lacks are re-grounded to substitutes through the ontology")
     p.add_argument("--seed", type=int, default=0,
                    help="seed (mock: random failures; simulation: scene randomisation)")
     p.add_argument("--fail", action="append", default=[], metavar="NODE=REASON",
@@ -208,15 +211,23 @@ def cmd_run(args: argparse.Namespace) -> int:
                              "use --mock")
         from pbd_bt.sim.runner import run_tree_file  # imports the simulator lazily
 
-        extra = {} if args.max_ticks is None else {"max_ticks": args.max_ticks}
+        extra: dict = {} if args.max_ticks is None else {"max_ticks": args.max_ticks}
+        if args.remove:
+            from pbd_bt.sim.scene_spec import load_scene
+            scene = load_scene(args.scene)
+            for name in args.remove:
+                if name not in scene.init:
+                    raise InputError(f"--remove {name}: no such object in the scene "
+                                     f"(objects: {', '.join(scene.object_names())})", path=args.scene)
+            extra["remove"] = args.remove
         report = run_tree_file(args.tree, args.scene, seed=args.seed, video=args.video,
                                report_path=args.output, **extra)
         print(report.summary())
         if args.output:
             print(f"wrote {args.output}")
         return 0 if report.succeeded else 1
-    if args.video:
-        raise InputError("--video needs a simulation run (--scene)")
+    if args.video or args.remove:
+        raise InputError("--video and --remove need a simulation run (--scene)")
     from pbd_bt.mock import run_mock
     from pbd_bt.trees import load_any
 

@@ -743,6 +743,9 @@ class HandCandidate:
     box: np.ndarray | None = None
     source: str = ""
     roll: float | None = None
+    #: the side is known for certain (a glove's colour), not a model's label that can flip
+    #: (OpenPose and mediapipe confuse the sides now and then)
+    side_certain: bool = False
 
 
 @dataclass(frozen=True)
@@ -793,6 +796,8 @@ def dedupe_hands(cands: Sequence[HandCandidate], diag: float) -> list[HandCandid
 
 def _sure_side(t: _HandTracklet) -> float | None:
     """1.0 / 0.0 when every candidate of the tracklet is certainly right / left, else None."""
+    if not all(c.side_certain for c in t.cands):
+        return None
     vals = {c.right for c in t.cands}
     return vals.pop() if len(vals) == 1 and next(iter(vals)) in (0.0, 1.0) else None
 
@@ -820,7 +825,7 @@ def _link_hands(candidates: Sequence[Sequence[HandCandidate]], diag: float,
                     d = float(np.linalg.norm(np.asarray(c.position) - t.last().position))
                     # a source that is certain (a glove's colour) is never out-voted: the other
                     # glove passing close by is another hand, not a flip of this one's label
-                    if sure is not None and c.right in (0.0, 1.0) and c.right != sure:
+                    if sure is not None and c.side_certain and c.right in (0.0, 1.0) and c.right != sure:
                         continue
                     if d <= gate:
                         cost[i, j] = d / gate + cfg.label_weight * abs(c.right - t.right_mean())

@@ -17,6 +17,8 @@ Modules, in the order data flows:
 * :mod:`~pbd_bt.sim.runner` -- :func:`run_tree_in_sim`, :class:`ExecutionReport`, seeds sweeps.
 * :mod:`~pbd_bt.sim.video` / :mod:`~pbd_bt.sim.vulkan` -- mp4 rendering (needs Vulkan).
 * :mod:`~pbd_bt.sim.bench` -- real-time factor, planning times, TOPP-RA vs mplib timing.
+* :mod:`~pbd_bt.sim.maniskill_env` -- the ManiSkill task ``PbdBt-Scene-v0`` (``gym.make`` a scene
+  file); importing it imports mani_skill and torch, so only on demand.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ _EXPORTS = {
     "load_scene": "scene_spec", "parse_scene": "scene_spec", "SceneSpec": "scene_spec",
     "Limits": "timing", "time_parametrize": "timing",
     "run_bench": "bench",
+    "PbdBtSceneEnv": "maniskill_env",
 }
 
 __all__ = sorted(_EXPORTS)

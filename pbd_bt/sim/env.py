@@ -265,32 +265,9 @@ class SimEnv:
         """Particles on a loose grid inside the hollow, bottom up, with a little seeded jitter."""
         sapien = _sapien()
         c = o.contents
-        it = o.geometry.interior
-        assert c is not None and it is not None
+        assert c is not None
         r = c.radius
-        gap = 2.0 * r * 1.15
-        pts = []
-        z = it.z0 + r + 0.002
-        layer = 0
-        while len(pts) < c.count and z < it.z1 + 0.2:
-            off = (gap / 2.0) * (layer % 2)
-            if it.shape == "cylinder":
-                lim = it.radius - r - 0.002
-                n = int(lim // gap) + 1
-                for i in range(-n, n + 1):
-                    for j in range(-n, n + 1):
-                        x, y = i * gap + off, j * gap + off
-                        if math.hypot(x, y) <= lim:
-                            pts.append((x, y, z))
-            else:
-                lx, ly = it.half_x - r - 0.002, it.half_y - r - 0.002
-                for x in np.arange(-lx + off / 2, lx + 1e-9, gap):
-                    for y in np.arange(-ly + off / 2, ly + 1e-9, gap):
-                        pts.append((float(x), float(y), z))
-            z += gap
-            layer += 1
-        pts = np.array(pts[: c.count], dtype=float)
-        pts[:, :2] += rng.uniform(-0.1, 0.1, size=(len(pts), 2)) * r
+        pts = particle_layout(o, rng)
         world_pts = world.apply(pts)
         mat = self._material(c.friction, 0.0)
         colour = {"water": [0.2, 0.45, 0.95], "milk": [0.95, 0.95, 0.92], "sauce": [0.8, 0.15, 0.1], "spaghetti": [0.95, 0.85, 0.45],
@@ -427,6 +404,42 @@ class SimEnv:
         for n in sorted(self.objects):
             out += [round(float(v), 6) for v in self.objects[n].pose().p]
         return out
+
+
+def particle_layout(o: ObjectSpec, rng: np.random.Generator) -> np.ndarray:
+    """Where a container's particles start (its local frame, (count, 3)): a loose grid inside the
+    hollow, bottom up, with a little seeded jitter (draws from ``rng``)."""
+    c = o.contents
+    it = o.geometry.interior
+    assert c is not None and it is not None
+    r = c.radius
+    gap = 2.0 * r * 1.15
+    pts = []
+    z = it.z0 + r + 0.002
+    layer = 0
+    # Above a bottle's neck the layers hold one particle each: they drop in while settling.
+    z_top = it.z1 + (0.5 if it.neck_z > 0 else 0.2)
+    while len(pts) < c.count and z < z_top:
+        off = (gap / 2.0) * (layer % 2)
+        if it.shape == "cylinder":
+            # A bottle's hollow narrows above its shoulder: a layer there must fit the neck.
+            lim = min(it.radius_at(z - r), it.radius_at(z + r)) - r - 0.002
+            n = int(lim // gap) + 1
+            for i in range(-n, n + 1):
+                for j in range(-n, n + 1):
+                    x, y = i * gap + off, j * gap + off
+                    if math.hypot(x, y) <= lim:
+                        pts.append((x, y, z))
+        else:
+            lx, ly = it.half_x - r - 0.002, it.half_y - r - 0.002
+            for x in np.arange(-lx + off / 2, lx + 1e-9, gap):
+                for y in np.arange(-ly + off / 2, ly + 1e-9, gap):
+                    pts.append((float(x), float(y), z))
+        z += gap
+        layer += 1
+    pts = np.array(pts[: c.count], dtype=float)
+    pts[:, :2] += rng.uniform(-0.1, 0.1, size=(len(pts), 2)) * r
+    return pts
 
 
 def _part_volume(p: Part) -> float:

@@ -4,7 +4,10 @@ Each run gets one fault, at a moment drawn from the run's seed, so the tree's re
 recovery subtrees can be measured:
 
 * ``slip``  - the held object slips out of the gripper while it is carried (the first place or pour
-  job, a few polls in): the grasp is released, the object falls, the job fails ``grasp_lost``;
+  job, a few polls in): the grasp is released, the object falls from where the hand is (and may
+  tip over, roll, land on another object or off the table), the job fails ``grasp_lost``; the
+  log's ``landed`` says where it came to rest (``upright``, ``tilted``, ``on its side``,
+  ``on <object>``, ``off the table``);
 * ``push``  - the object is pushed 3-5 cm across the table just before the first grasp;
 * ``drop``  - the object's detection is dropped for the first grasp attempt: that attempt fails
   ``object_missing`` (the percept is gone), the next one sees it again.
@@ -32,9 +35,13 @@ class FaultLog:
     at_job: str | None = None
     detail: str = ""
     events: list[str] = field(default_factory=list)
+    landed: str | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"kind": self.kind, "injected": self.injected, "at_job": self.at_job, "detail": self.detail}
+        d = {"kind": self.kind, "injected": self.injected, "at_job": self.at_job, "detail": self.detail}
+        if self.landed is not None:
+            d["landed"] = self.landed
+        return d
 
 
 class _SlipJob:
@@ -59,7 +66,8 @@ class _SlipJob:
             self.world.sync_planner()
             self.log.injected = True
             self.log.at_job = self.skill
-            self.log.detail = f"{self.obj} slipped after {self.polls} polls of {self.skill}"
+            self.log.landed = _landing(self.world, self.obj)
+            self.log.detail = f"{self.obj} slipped after {self.polls} polls of {self.skill}, landed {self.log.landed}"
             self.failed = JobResult.failure(FailureReason.GRASP_LOST, f"injected fault: {self.log.detail}")
             return self.failed
         return res
@@ -93,6 +101,28 @@ def install_faults(world: Any, kind: str, seed: int) -> FaultLog:
 
     world.start = faulty_start
     return log
+
+
+def _landing(world: Any, obj: str) -> str:
+    """Where a dropped object came to rest: off the table, on its side, on another object,
+    tilted or upright (on the table)."""
+    import math
+
+    from .world import _tilt, object_outside_table
+    if object_outside_table(world, obj):
+        return "off the table"
+    o = world.env.objects[obj]
+    p = o.pose()
+    tilt = math.degrees(_tilt(p.q))
+    if tilt > 60.0:
+        return "on its side"
+    lo, hi = o.geometry.local_aabb()
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    if p.apply(corners)[:, 2].min() > 0.015:  # clear of the table top: it rests on something
+        others = [(float(np.linalg.norm(np.asarray(u.pose().p[:2]) - np.asarray(p.p[:2]))), n)
+                  for n, u in world.env.objects.items() if n != obj]
+        return f"on {min(others)[1]}" if others else "tilted"
+    return "tilted" if tilt > 8.0 else "upright"
 
 
 class _Failed:

@@ -24,7 +24,7 @@ plant           radius .07, height .09, wall .007, soil .03, stem .08    flower 
 watering_can    radius .05, height .15, wall .007, bottom .008,          tall container + handle
                 handle .035
 bottle          radius .034, height .20, neck_radius .022, neck .04,     container with a wide neck
-                wall .006, bottom .008
+                wall .006, bottom .008, shoulder 2 (radius-neck_radius)  on a conical shoulder
 whisk           length .26, handle_radius .011, head_radius .028,        lies on the table along x
                 head_length .11
 box_container   x, y, z, wall .006, bottom .008                          open-top hollow box
@@ -191,7 +191,9 @@ class Part:
 class Interior:
     """The hollow of a container, in the object frame: a cylinder (``radius``) or a box
     (``half_x``, ``half_y``) from ``z0`` (inner bottom) to ``z1`` (rim). ``opening`` is the
-    radius (or half-width) of the opening at the rim (a bottle's neck is narrower than its body)."""
+    radius (or half-width) of the opening at the rim (a bottle's neck is narrower than its body).
+    A bottle's hollow narrows from ``radius`` at ``neck_z`` (the shoulder's foot) to ``opening``
+    at ``shoulder_z`` (its top), on a cone; 0 for both: no neck."""
 
     shape: str  # "cylinder" | "box"
     z0: float
@@ -200,6 +202,18 @@ class Interior:
     half_x: float = 0.0
     half_y: float = 0.0
     opening: float = 0.0
+    neck_z: float = 0.0
+    shoulder_z: float = 0.0
+
+    def radius_at(self, z: float) -> float:
+        """Radius (half-width) of the hollow at local height ``z``."""
+        full = self.radius if self.shape == "cylinder" else min(self.half_x, self.half_y)
+        if self.neck_z <= 0.0 or z <= self.neck_z:
+            return full
+        if z >= self.shoulder_z:
+            return self.opening
+        f = (z - self.neck_z) / max(self.shoulder_z - self.neck_z, 1e-9)
+        return full + f * (self.opening - full)
 
     def contains(self, pts_local: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Boolean mask (N,) of local points inside the hollow (shrunk by ``margin``), counting
@@ -343,7 +357,7 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
     "pot": ("radius", "height", "wall", "bottom"),
     "plant": ("radius", "height", "wall", "soil", "stem"),
     "watering_can": ("radius", "height", "wall", "bottom", "handle"),
-    "bottle": ("radius", "height", "neck_radius", "neck", "wall", "bottom"),
+    "bottle": ("radius", "height", "neck_radius", "neck", "wall", "bottom", "shoulder"),
     "whisk": ("length", "handle_radius", "head_radius", "head_length"),
     "box_container": ("x", "y", "z", "wall", "bottom"),
 }
@@ -436,23 +450,35 @@ def make_geometry(shape: str, size: Mapping[str, Any]) -> ObjectGeometry:
         wall, bottom = _num(size, "wall", 0.006), _num(size, "bottom", 0.008)
         if nr >= r or neck >= h - bottom:
             raise ValueError("neck must be narrower and shorter than the body")
-        zb = h - neck  # top of the body, start of the neck
-        parts = [_cyl((0, 0, bottom / 2), r, bottom / 2)] + _cylinder_walls(r, 0.0, zb, wall)
-        # Shoulder: a ring of boxes closing the body top around the neck opening.
+        # A conical shoulder (as real bottles have; a flat one would trap whatever lies on the
+        # lower wall at any tilt short of upside down), by default rising 2 cm per cm it narrows.
+        shoulder = _num(size, "shoulder", 2.0 * (r - nr))
+        zb = h - neck  # top of the shoulder, foot of the neck
+        zs = zb - shoulder  # top of the straight body, foot of the shoulder
+        if zs <= bottom + 0.02:
+            raise ValueError("neck + shoulder leave no body: make them shorter")
+        parts = [_cyl((0, 0, bottom / 2), r, bottom / 2)] + _cylinder_walls(r, 0.0, zs, wall)
+        # Shoulder: a ring of plates leaning in from the body's wall to the neck's.
         n = 12
-        ring_w = r - nr + wall
-        rc = nr - wall + ring_w / 2
+        dr = r - nr
+        slant = math.hypot(dr, shoulder)
+        lean = math.atan2(dr, shoulder)  # from the vertical, top inward
+        rmid = (r + nr) / 2 - wall / 2 * math.cos(lean)
         seg = 2 * r * math.tan(math.pi / n)
         for i in range(n):
             a = 2 * math.pi * i / n
-            parts.append(_box((rc * math.cos(a), rc * math.sin(a), zb - wall / 2),
-                              (ring_w / 2, seg / 2, wall / 2), yaw_quat(a)))
+            q = quat_mul(yaw_quat(a), quat_from_axis_angle([0, 1, 0], -lean))
+            parts.append(_box((rmid * math.cos(a), rmid * math.sin(a), (zs + zb) / 2),
+                              (wall / 2, seg / 2, slant / 2 + wall / 2), q))
         parts += _cylinder_walls(nr, zb - wall, h, wall, n=10)
         grasps = []
         if 2 * r <= GRIPPER_MAX_WIDTH:
-            grasps.append(GraspFeature("side", (0, 0, min(0.5 * zb, zb - 0.02)), 2 * r, yaw_choices=SIDE_YAWS,
-                                       depth=r, top=zb))
-        interior = Interior("cylinder", bottom, h, radius=r - wall, opening=nr - wall)
+            # Around the middle of the straight body: low enough that the tilted bottle and
+            # the hand stay clear of the table beside the target, high enough for the palm.
+            grasps.append(GraspFeature("side", (0, 0, min(0.5 * zs, zs - 0.02)), 2 * r, yaw_choices=SIDE_YAWS,
+                                       depth=r, top=zs))
+        interior = Interior("cylinder", bottom, h, radius=r - wall, opening=nr - wall,
+                            neck_z=zs, shoulder_z=zb)
         return ObjectGeometry(shape, tuple(parts), h, interior, tuple(grasps), r, r, math.pi * r * r * h)
 
     if shape == "whisk":

@@ -97,6 +97,8 @@ class ExecutionReport:
     source: str | None = None
     video: str | None = None
     world: str = "sim"
+    #: objects of the tree the scene lacks -> the binding that stood in (re-grounding)
+    substitutions: dict[str, Any] = field(default_factory=dict)
 
     @property
     def succeeded(self) -> bool:
@@ -119,6 +121,8 @@ class ExecutionReport:
                  f"sim {self.sim_time_s:.2f} s, wall {self.wall_time_s:.2f} s "
                  f"(real-time factor {self.real_time_factor:.1f}x), "
                  f"{self.particles_transferred} particles transferred"]
+        for sym, b in self.substitutions.items():
+            lines.append(f"  re-grounded: {sym} -> {b.get('chosen')} ({b.get('reason')})")
         for leaf in self.leaves:
             extra = f" [{leaf.get('reason')}: {leaf.get('message')}]" if leaf.get("reason") else ""
             m = leaf.get("metrics", {})
@@ -196,7 +200,8 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
                     time_budget_per_leaf: float = 60.0, *, max_ticks: int = 20000,
                     max_sim_time: float | None = None, source: str | None = None,
                     world_kwargs: Mapping[str, Any] | None = None,
-                    remove: Iterable[str] = (), inject: str | None = None) -> ExecutionReport:
+                    remove: Iterable[str] = (), inject: str | None = None,
+                    reground: bool = True) -> ExecutionReport:
     """Execute ``tree`` in the scene ``scene_path`` with ``seed``; return an :class:`ExecutionReport`.
 
     ``tree``: a ``py_trees`` root behaviour or ``BehaviourTree``; a callback ``f(world)``
@@ -205,7 +210,9 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     ``time_budget_per_leaf`` simulated seconds (and twice that, at least 120 s, of wall-clock
     time) before it fails with TIMEOUT; the whole run stops after ``max_sim_time`` simulated s
     (default: 4 budgets, at least 300 s). ``remove``: objects to drop from the scene.
-    ``inject``: one fault per run (:mod:`pbd_bt.sim.faults`: slip, push, drop).
+    ``inject``: one fault per run (:mod:`pbd_bt.sim.faults`: slip, push, drop). ``reground``: a
+    tree spec or file naming objects the scene lacks is re-grounded in the scene first
+    (:func:`pbd_bt.reground.reground_tree`; the report's ``substitutions`` lists what stood in).
     """
     import py_trees
 
@@ -220,6 +227,16 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
         spec = load_any(tree)
     elif type(tree).__name__ == "TreeSpec":
         spec = tree
+    substitutions: dict[str, Any] = {}
+    if spec is not None and reground:
+        # a scene without some object the tree names: bind the tree to what the scene has
+        # (same name, same class, else the ontology's substitute with the needed affordances)
+        from ..grounding import load_scene_objects
+        from ..reground import reground_tree
+        removed = set(remove)
+        scene_objects = {k: v for k, v in load_scene_objects(scene_path).items() if k not in removed}
+        spec, bound = reground_tree(spec, scene_objects)
+        substitutions = {s: b.to_json() for s, b in bound.items()}
     kwargs = dict(world_kwargs or {})
     kwargs.setdefault("job_budget_s", float(time_budget_per_leaf))
     kwargs.setdefault("job_wall_budget_s", max(120.0, 2.0 * float(time_budget_per_leaf)))
@@ -288,7 +305,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
         transit_executed_s=round(world.transit_executed_s, 6), transit_optimum_s=round(world.transit_optimum_s, 6),
         duration_ratio=round(ratio, 6) if ratio is not None else None, limits=world.limits.to_dict(),
         world_state=dict(world.state(), **({"fault": fault_log.to_json()} if fault_log else {})),
-        source=source, video=str(video) if video else None)
+        source=source, video=str(video) if video else None, substitutions=substitutions)
 
 
 def run_tree_file(tree_path: str | Path, scene_path: str | Path, seed: int = 0,

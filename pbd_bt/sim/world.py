@@ -34,8 +34,9 @@ from typing import Any, Callable, Generator, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..world import FailureReason, JobResult, JobStatus
-from .geometry import GraspFeature, ObjectGeometry, Pose, mat_to_quat, quat_to_mat, yaw_quat
-from .pouring import POUR_MARGIN, count_inside, pour_poses
+from .geometry import (GraspFeature, ObjectGeometry, Pose, mat_to_quat, quat_from_axis_angle, quat_mul,
+                       quat_to_mat, yaw_quat)
+from .pouring import POUR_MARGIN, count_inside, drain_tilt, pour_poses
 from .scene_spec import SceneSpec, load_scene
 from .timing import Limits, TimedPath, time_parametrize
 
@@ -52,6 +53,10 @@ RETREAT = 0.08  # m
 #: Largest tilt (rad) of a carried object on a joint-space carrying path (the containers are
 #: filled below half: water reaches the rim only past ~45 deg).
 CARRY_MAX_TILT = math.radians(25.0)
+#: Most seconds a pour holds its tilt past ``duration`` while particles still leave the source.
+POUR_EXTRA_S = 4.0
+#: Steepest tilt a pour uses (a bottle is turned nearly upside down to empty it).
+MAX_POUR_TILT = math.radians(165.0)
 
 
 class _Fail(Exception):
@@ -83,6 +88,21 @@ def _frame(z: np.ndarray, y: np.ndarray) -> np.ndarray:
     y = y / np.linalg.norm(y)
     x = np.cross(y, z)
     return mat_to_quat(np.stack([x, y, z], axis=1))
+
+
+def gripper_points(obj_in_tcp: Pose, width: float = 0.08) -> np.ndarray:
+    """Points (object frame) covering the Panda hand that holds an object at ``obj_in_tcp``
+    (the object's pose in the TCP frame): the fingers, the hand (20 cm along the closing axis
+    y) and the wrist flange above it, their edges sampled every 1 cm; TCP z points from the
+    hand to the fingertips."""
+    from .geometry import Part
+    from .pouring import part_points
+    hw = min(max(width, 0.0), 0.08) / 2 + 0.012
+    parts = [Part("box", Pose.from_pq([0, 0, -0.0225]), half_size=(0.014, hw, 0.0275)),   # fingers
+             Part("box", Pose.from_pq([0, 0, -0.0825]), half_size=(0.036, 0.108, 0.035)),  # hand
+             Part("cylinder", Pose.from_pq([0, 0, -0.14]), radius=0.045, half_height=0.025)]  # flange
+    pts = np.vstack([part_points(p, 0.01) for p in parts])
+    return obj_in_tcp.inv().apply(pts)
 
 
 def _yaw(q: Sequence[float]) -> float:
@@ -712,6 +732,7 @@ class _GraspCandidate:
     approach: np.ndarray  # unit vector the TCP moves along for the final approach (world)
     width: float
     cost: float
+    opening: float = 0.08  # how far the fingers open for the approach (m)
 
 
 #: Downward pitches (rad) tried for horizontal (side / handle) grasps: a low object is easier to
@@ -724,8 +745,69 @@ def _pitched(d: np.ndarray, pitch: float) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+#: An object tilted more than this from upright (fallen over, leaning on something) is grasped
+#: from its actual orientation and turned upright in the hand after the lift.
+UPRIGHT_TOL = math.radians(8.0)
+
+
 def grasp_candidates(geom: ObjectGeometry, pose: Pose, base_xy: np.ndarray) -> list[_GraspCandidate]:
-    """TCP poses that grasp an object at ``pose``, cheapest first.
+    """TCP poses that grasp an object at ``pose`` (its actual pose), cheapest first.
+
+    Upright objects: see :func:`_upright_grasp_candidates`. An object tilted by more than
+    :data:`UPRIGHT_TOL` (knocked over, lying on its side, leaning on another object) gets the
+    grasps of its features in its own frame -- the grasps the upright object offers -- carried
+    by its actual orientation, so the hand holds it as it would hold it upright (the handle as
+    a handle, the rim as a rim); grasps that would approach from below are dropped, ones that
+    approach upward cost more.
+    """
+    if _tilt(pose.q) <= UPRIGHT_TOL:
+        return _upright_grasp_candidates(geom, pose, base_xy)
+    R = quat_to_mat(pose.q)
+    to_obj = np.array([*(np.asarray(pose.p[:2]) - base_xy), 0.0])
+    local = (R.T @ (to_obj / (np.linalg.norm(to_obj) + 1e-9)))[:2]
+    local = local / np.linalg.norm(local) if np.linalg.norm(local) > 0.2 else np.array([1.0, 0.0])
+    out = []
+    for c in _upright_grasp_candidates(geom, Pose(), -local):
+        tcp = pose * c.tcp
+        a = R @ c.approach
+        turns = (0.0, math.radians(30), -math.radians(30), math.radians(50), -math.radians(50)) \
+            if c.kind == "rim" else (0.0,)
+        for psi in turns:
+            # A rim may be pinched obliquely too: the approach turned about the closing axis.
+            y = quat_to_mat(tcp.q)[:, 1]
+            ap = math.cos(psi) * a + math.sin(psi) * np.cross(y, a)
+            if ap[2] > 0.35:
+                continue  # from under the table
+            t = tcp if psi == 0.0 else Pose.from_pq(tcp.p, _frame(ap, y))
+            out.append(_GraspCandidate(c.kind, t, ap, c.width, c.cost + max(0.0, float(ap[2])) + 0.2 * abs(psi)))
+    for g in geom.grasps:
+        if g.kind != "handle":
+            continue
+        # A handle bar lying about horizontally: pinch it from above (the approach turned about
+        # the bar by phi), the fingers closing toward the body; the inner finger (15 mm thick)
+        # goes between bar and body, so the gripper opens only as far as that gap allows.
+        reach = math.hypot(g.center[0], g.center[1]) - geom.body_radius
+        a0, c0 = np.asarray(g.approach, dtype=float), np.asarray(g.closing, dtype=float)
+        for phi in (math.pi / 2, math.pi / 3, math.pi / 4):
+            opening = min(0.08, 2.0 * (reach / math.sin(phi) - 0.019))
+            if opening < 0.024:
+                continue
+            for side in (1.0, -1.0):
+                a = R @ (math.cos(phi) * a0 + side * math.sin(phi) * c0)
+                if a[2] > -0.5:
+                    continue
+                closing = R @ (-side * math.sin(phi) * a0 + math.cos(phi) * c0)
+                for sgn in (1.0, -1.0):
+                    q = _frame(a, sgn * closing)
+                    cost = 0.3 + (1.0 + float(a[2])) + (0.05 if sgn < 0 else 0.0)
+                    out.append(_GraspCandidate("handle", Pose.from_pq(pose.apply(np.asarray(g.center)), q), a,
+                                               g.width, cost, opening))
+    out.sort(key=lambda c: c.cost)
+    return out
+
+
+def _upright_grasp_candidates(geom: ObjectGeometry, pose: Pose, base_xy: np.ndarray) -> list[_GraspCandidate]:
+    """TCP poses that grasp an upright object at ``pose``, cheapest first.
 
     Side and handle grasps approach horizontally and keep the object upright (fingers close
     horizontally); top and rim grasps approach from above. Cost prefers approach directions that
@@ -790,12 +872,25 @@ def grasp_candidates(geom: ObjectGeometry, pose: Pose, base_xy: np.ndarray) -> l
     return out
 
 
+def object_outside_table(world: SimWorld, name: str) -> str:
+    """Why ``name`` is out of the workspace for good (fallen off the table), or ""."""
+    p = np.asarray(world.env.objects[name].pose().p)
+    t = world.spec.table
+    off = np.abs(p[:2] - np.asarray(t.center)) - np.asarray(t.size) / 2
+    if p[2] < -0.03 or np.any(off > 0.0):
+        return f"it fell off the table (now at [{p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}] m)"
+    return ""
+
+
 class GraspJob(_SimJob):
     """Grasp ``object`` (params: object, hand).
 
-    Phases: plan (choose a grasp from the object's shape, IK + path), approach (move to the
-    stand-off pose, then straight in), close (fingers close; both pads must touch), lift (attach,
-    straight up 10 cm). Success: the object rose with the gripper.
+    Phases: clear (only if the open hand is still at the object, e.g. after a slip: back out
+    first), plan (choose a grasp from the object's shape at its actual pose, IK + path),
+    approach (move to the stand-off pose, then straight in), close (fingers close; both pads
+    must touch), lift (attach, straight up 10 cm), upright (only for an object picked up fallen
+    over or leaning: turn it upright in the hand). Success: the object rose with the gripper
+    (and is upright). OBJECT_LOST if it is off the table.
     """
 
     skill = "grasp"
@@ -812,8 +907,12 @@ class GraspJob(_SimJob):
         geom = obj.geometry
         if not geom.grasps:
             raise _Fail(FailureReason.NO_IK, f"grasp {name}: no graspable feature on a {obj.spec.shape}")
+        where = object_outside_table(w, name)
+        if where:
+            raise _Fail(FailureReason.OBJECT_LOST, f"grasp {name}: {where}")
         self.phase = "plan"
         w.sync_planner()
+        yield from self._clear_hand(name)
         pose = obj.pose()
         cands = grasp_candidates(geom, pose, np.asarray(self.env.base_pose.p[:2]))
         stand_off = float(np.clip(float(self.params.get("approach_height", PRE_GRASP)), 0.03, 0.25))
@@ -868,8 +967,8 @@ class GraspJob(_SimJob):
         self.metrics["grasp_kind"] = cand.kind
         path = self._plan_to(q_pre, what=f"to the grasp stand-off of {name}")
         self.phase = "approach"
-        if self.env.gripper_target < 0.039:
-            yield from self._gripper(0.08, max_s=0.4)
+        if abs(self.env.gripper_target - cand.opening / 2) > 1e-3:
+            yield from self._gripper(cand.opening, max_s=0.4)
         for tp in self._timed_checked(path):
             yield from self._follow(tp)
         yield from self._follow(self._time(app))
@@ -891,18 +990,99 @@ class GraspJob(_SimJob):
         z0 = obj.pose().p[2]
         tcp = self.env.tcp_pose()
         try:
+            # Whatever the object rests on or leans against now (the table, or another object it
+            # fell onto) may touch it as it comes straight up.
+            resting = tuple(c for c in pl.collisions(self._q(), ignore=(name,)) if c.startswith("held:"))
             up = self._cartesian(self._q(), _line(tcp, _offset(tcp, [0, 0, lift_h])),
-                                 ignore=("held:table", name), what="(lift)")
+                                 ignore=("held:table", name) + resting, what="(lift)")
             yield from self._follow(self._time(up))
             dz = obj.pose().p[2] - z0
             if dz < lift_h * 0.5:
                 raise _Fail(FailureReason.GRASP_LOST, f"grasp {name}: object did not come up with the gripper")
+            tilt0 = _tilt(obj.pose().q)
+            if tilt0 > UPRIGHT_TOL:
+                # Picked up fallen over: turn it upright in the hand before anything uses it.
+                self.phase = "upright"
+                self.metrics["uprighted_from_deg"] = round(math.degrees(tilt0), 1)
+                for path in self._upright_paths(name):
+                    yield from self._follow(self._time(path))
         except _Fail:
             # A failed grasp leaves the hand empty (so a retry starts clean): let go.
             w.detach()
             self.env.gripper_target = 0.04
             raise
-        return JobResult.success(f"holding {name} ({cand.kind} grasp)")
+        up = f", turned upright from {self.metrics['uprighted_from_deg']:.0f} deg" if "uprighted_from_deg" in self.metrics else ""
+        return JobResult.success(f"holding {name} ({cand.kind} grasp{up})")
+
+    def _clear_hand(self, name: str) -> Generator[None, None, None]:
+        """The open hand may still be at the object it just lost (a slip): first back it out
+        along the fingers and up (or straight up), so that moving to a new grasp does not drag
+        or knock the object over."""
+        o = self.env.objects[name]
+        tcp = self.env.tcp_pose()
+        lo, hi = o.geometry.local_aabb()
+        at = o.pose().inv().apply(np.asarray(tcp.p))
+        if np.linalg.norm(at - np.clip(at, lo, hi)) > 0.03:  # the fingertips are not at the object
+            return
+        back = -quat_to_mat(tcp.q)[:, 2] * RETREAT
+        out = _offset(tcp, back)
+        up = _offset(tcp, [0, 0, RETREAT])
+        for poses in (_line(tcp, out) + _line(out, _offset(out, [0, 0, 0.06])), _line(tcp, up),
+                      _line(tcp, out), _line(tcp, _offset(up, back))):
+            path, why = self._timed_plan(self.world.planner.cartesian_path, self._q(), poses, touch=(name,))
+            if path is not None:
+                self.phase = "clear"
+                if self.env.gripper_target < 0.039:
+                    yield from self._gripper(0.08, max_s=0.4)
+                yield from self._follow(self._time(path))
+                self.world.sync_planner()
+                self.phase = "plan"
+                return
+
+    def _upright_paths(self, name: str) -> list[np.ndarray]:
+        """Joint paths that turn the held, tilted object upright (its axis vertical) about the
+        middle of its body, after rising a little more if needed; yaw variants of the upright
+        pose for the wrist's sake. Raises NO_PATH."""
+        w = self.world
+        pl = w.planner
+        obj = self.env.objects[name]
+        g = w._grasp_in_tcp
+        assert g is not None
+        w.sync_planner()
+        p = obj.pose()
+        z = quat_to_mat(p.q)[:, 2]
+        axis = np.cross(z, [0.0, 0.0, 1.0])
+        axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-6 else np.array([1.0, 0.0, 0.0])
+        q_up = quat_mul(quat_from_axis_angle(axis, _tilt(p.q)), p.q)
+        half = obj.geometry.height / 2
+        centre = p.apply(np.array([[0.0, 0.0, half]]))[0]
+        tcp = self.env.tcp_pose()
+        q0 = self._q()
+        for dz in (0.0, 0.06, 0.12):
+            lifted = _offset(tcp, [0, 0, dz])
+            for dyaw in (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2, 3 * math.pi / 4,
+                         -3 * math.pi / 4, math.pi):
+                q = quat_mul(yaw_quat(dyaw), q_up)
+                origin = centre + np.array([0.0, 0.0, dz]) - quat_to_mat(q) @ np.array([0.0, 0.0, half])
+                origin[2] = max(origin[2], 0.02)
+                goal = Pose.from_pq(origin, q) * g.inv()
+                poses = (_line(tcp, lifted) if dz > 0 else []) + _line_slerp(lifted, goal)
+                path, why = self._timed_plan(pl.cartesian_path, q0, poses, max_jump=0.3)
+                if path is not None:
+                    return [path]
+        # A joint-space path to the upright pose (the object swings, it is tipped anyway).
+        for dyaw in (0.0, math.pi / 2, -math.pi / 2, math.pi):
+            q = quat_mul(yaw_quat(dyaw), q_up)
+            origin = centre + np.array([0.0, 0.0, 0.08]) - quat_to_mat(q) @ np.array([0.0, 0.0, half])
+            q_goal, why = self._timed_plan(pl.ik, Pose.from_pq(origin, q) * g.inv(), q0, restarts=10)
+            if q_goal is None:
+                continue
+            res = self._timed_plan(pl.plan, q0, q_goal)
+            if res.status == "ok" and res.path is not None:
+                self.metrics.setdefault("planner", []).append("upright-" + res.method)
+                return [np.array([a, b]) for a, b in zip(res.path[:-1], res.path[1:])]
+        raise _Fail(FailureReason.NO_PATH, f"grasp {name}: cannot turn it upright in the hand "
+                                           f"(tilted {math.degrees(_tilt(p.q)):.0f} deg)")
 
 
 # --------------------------------------------------------------------------------------- place
@@ -1112,9 +1292,14 @@ class PourJob(_SimJob):
     height above the target's rim, default and minimum 0.03), hand, threshold).
 
     Phases: plan (a side of the target and a lip direction with IK along the whole tilt), move
-    (to upright above the target), tilt (about the lip, the lip coming down as the tilt grows),
-    hold, untilt, settle. Success: at least ``threshold`` (default the world's, 0.6) of the
-    particles that were in the source end inside the target; else SPILLED.
+    (to upright above the target), tilt (about the lip, the lip coming down as the tilt grows,
+    but never so low that the source's hull or the hand holding it comes within reach of the
+    table or the target's rim: :func:`pbd_bt.sim.pouring.pour_poses`), hold (``duration``, then
+    on while particles still leave the source, up to :data:`POUR_EXTRA_S`), untilt, settle.
+    A necked source (a bottle) is tilted at least as far as it takes to empty it
+    (:func:`pbd_bt.sim.pouring.drain_tilt`, 7 deg more by preference) whatever ``tilt_angle``
+    asks. Success: at least ``threshold`` (default the world's, 0.6) of the particles that were
+    in the source end inside the target; else SPILLED.
     """
 
     skill = "pour"
@@ -1140,7 +1325,13 @@ class PourJob(_SimJob):
         if do.geometry.interior is None:
             raise _Fail(FailureReason.PRECONDITION, f"pour: {dst} cannot receive (not a container)")
         tilt = math.radians(float(self.params.get("tilt_angle", 110.0)))
-        tilt = float(np.clip(tilt, math.radians(20), math.radians(150)))
+        # A narrow-necked container (a bottle) only empties past its shoulder's slope.
+        # PhysX averages the two materials' friction coefficients.
+        mu = 0.5 * (so.spec.friction + so.spec.contents.friction) if so.spec.contents is not None else 0.0
+        # Least tilt that drains it, and 7 deg more by preference (the particles jam less).
+        tilt_min = min(drain_tilt(so.geometry, mu), MAX_POUR_TILT)
+        tilt_pref = min(tilt_min + math.radians(7), MAX_POUR_TILT) if tilt_min > 0 else 0.0
+        tilt = float(np.clip(max(tilt, tilt_pref), math.radians(20), max(math.radians(150), tilt_pref)))
         hold = float(self.params.get("duration", 1.5))
         hold = float(np.clip(hold, 0.0, 20.0))
         threshold = float(self.params.get("threshold", w.pour_threshold))
@@ -1194,6 +1385,11 @@ class PourJob(_SimJob):
             fz, sy = horiz(z_in_obj), horiz(y_in_obj)
             raw = [fz, between(fz, sy), None if sy is None else between(fz, -sy), sy,
                    None if sy is None else -sy]
+            # Held far below the rim (a tall bottle), the fingers are nowhere near the stream:
+            # pouring over a finger's side is a roll of the wrist (the last joint), as people
+            # pour from a bottle, and often the only tilt the wrist can make.
+            if so.geometry.interior.z1 - float(tcp_in_obj[2]) > 0.09 and sy is not None:
+                raw = [fz, sy, -sy, between(fz, sy), between(fz, -sy)]
         else:
             away = horiz(-tcp_in_obj) if np.linalg.norm(tcp_in_obj[:2]) > 0.01 else None
             perp = horiz(np.cross([0.0, 0.0, 1.0], y_in_obj))
@@ -1218,14 +1414,24 @@ class PourJob(_SimJob):
         # the side the source comes from.
         # If the asked tilt is out of the wrist's reach, a steeper one pours as well; a slightly
         # smaller one is the last resort (near 90 deg particles rest on the nearly level wall).
-        tilts = [tilt] + [t for t in (tilt + math.radians(15), tilt - math.radians(8))
-                          if math.radians(100) <= t <= math.radians(150)]
+        # A necked source: a steeper tilt, else the least one that still drains it.
+        alt = (tilt + math.radians(15), tilt - math.radians(8)) if tilt_min == 0.0 else \
+            (min(tilt + math.radians(8), MAX_POUR_TILT), tilt_min)
+        tilts = [tilt]
+        for t in alt:
+            if max(math.radians(100), tilt_min - 1e-6) <= t <= max(math.radians(150), tilt_pref) \
+                    and all(abs(t - u) > 1e-6 for u in tilts):
+                tilts.append(t)
+        # The hand moves with the source: its fingers and palm must clear the table and the
+        # target's rim as well while the source tilts.
+        hand_pts = gripper_points(g_in_tcp, float(np.sum(env.qpos()[7:])))
         cands = []
         for j, th in enumerate(tilts):
             batch = []
             for i, dl in enumerate(dirs):
                 for k, a in enumerate(angles):
-                    geo = pour_poses(so.geometry, spose, do.geometry, dpose, dl, a, th, lip_above_rim=lip_h)
+                    geo = pour_poses(so.geometry, spose, do.geometry, dpose, dl, a, th, lip_above_rim=lip_h,
+                                     carried_points=hand_pts)
                     dyaw = abs((_yaw(geo.poses[0].q) - yaw_now + math.pi) % (2 * math.pi) - math.pi)
                     ring = 0.5 if k >= 15 else 0.0
                     batch.append((dyaw + 0.05 * (k % 5) + 0.5 * i + ring, th, geo))
@@ -1286,7 +1492,9 @@ class PourJob(_SimJob):
                     print("pour candidate: tilt failed", why_fwd, why, np.round(geo.direction, 2),
                           round(math.degrees(th)))
                 continue
-            segs, _ = self._carry_plan(q_now, tcp_now, tcp_poses[0], q_goal=tilt_path[0], thorough=False)
+            segs, why_carry = self._carry_plan(q_now, tcp_now, tcp_poses[0], q_goal=tilt_path[0], thorough=False)
+            if _DEBUG and segs is None:
+                print("pour candidate: carry failed", why_carry, np.round(geo.direction, 2))
             if segs is None:
                 stats["no_carry"] += 1
                 tilt_ok.append((th, geo, (tcp_poses[0], tilt_path)))
@@ -1311,6 +1519,18 @@ class PourJob(_SimJob):
         yield from self._follow(tp, transit=False)
         self.phase = "hold"
         yield from self._wait(hold)
+        # Keep pouring while the stream still runs (a narrow neck lets particles out one by
+        # one), up to POUR_EXTRA_S more: stop once nothing left the source for 0.5 s.
+        t_extra = 0.0
+        left = int(count_inside(env.particle_positions(src), so.geometry, so.pose()).sum())
+        quiet = 0.0
+        while left > 0 and t_extra < POUR_EXTRA_S and quiet < 0.5:
+            yield from self._wait(0.25)
+            t_extra += 0.25
+            now = int(count_inside(env.particle_positions(src), so.geometry, so.pose()).sum())
+            quiet = 0.0 if now < left else quiet + 0.25
+            left = now
+        self.metrics["hold_extra_s"] = round(t_extra, 3)
         self.phase = "untilt"
         back = tilt_path[::-1].copy()
         yield from self._follow(self._time(back, stretch_to=0.6 * t_tilt), transit=False)

@@ -196,7 +196,8 @@ class ColourDetector:
         out = []
         for o, box, score in self.blobs(frame_bgr):
             right = {"right": 1.0, "left": 0.0}.get(o.hand or "any", 0.5)
-            out.append(HandCandidate(0.5 * (box[:2] + box[2:]), right, score, box, self.name))
+            out.append(HandCandidate(0.5 * (box[:2] + box[2:]), right, score, box, self.name,
+                                     side_certain=right in (0.0, 1.0)))
         return out
 
     def close(self) -> None:
