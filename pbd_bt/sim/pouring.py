@@ -261,24 +261,25 @@ def pour_poses(src: ObjectGeometry, src_pose: Pose, dst: ObjectGeometry, dst_pos
         body = np.vstack([body, np.asarray(carried_points, dtype=float).reshape(-1, 3)])
     body = body - lip_l
     rho_grid, top_grid = radial_profile(dst)
-    for th in thetas:
-        q = quat_mul(quat_from_axis_angle(axis, th), q_up)
-        R = Pose.from_pq([0, 0, 0], q)
-        h = rim_z + lip_height(th, d_rim, H, dst.height - it_dst.z1, max(lip_above_rim, POUR_MARGIN))
-        # Hull points with the lip at (lip_xy, 0): the lowest lip height that clears everything.
-        P = R.apply(body)
-        P[:, :2] += lip_xy
-        rho = np.linalg.norm(P[:, :2] - c[:2], axis=1)
-        f = rho / (rho_grid[1] - rho_grid[0])
-        k0 = np.clip(np.floor(f).astype(int), 0, len(rho_grid) - 1)
-        k1 = np.clip(k0 + 1, 0, len(rho_grid) - 1)
-        need = np.maximum(top_grid[k0], top_grid[k1]) + c[2] + WALL_CLEARANCE
-        if floor_z is not None:
-            need = np.maximum(need, floor_z + FLOOR_CLEARANCE)
-        h = max(h, float(np.max(need - P[:, 2])))
+    # all tilts at once (the same rotation matrices, hence the same numbers, as Pose.apply)
+    qs = [quat_mul(quat_from_axis_angle(axis, th), q_up) for th in thetas]
+    Rs = [quat_to_mat(tuple(float(v) for v in q)) for q in qs]
+    P = np.stack([body @ R.T for R in Rs])  # (T, N, 3)
+    P[..., :2] += lip_xy
+    rho = np.linalg.norm(P[..., :2] - c[:2], axis=-1)
+    f = rho / (rho_grid[1] - rho_grid[0])
+    k0 = np.clip(np.floor(f).astype(int), 0, len(rho_grid) - 1)
+    k1 = np.clip(k0 + 1, 0, len(rho_grid) - 1)
+    need = np.maximum(top_grid[k0], top_grid[k1]) + c[2] + WALL_CLEARANCE
+    if floor_z is not None:
+        need = np.maximum(need, floor_z + FLOOR_CLEARANCE)
+    clear = np.max(need - P[..., 2], axis=1)
+    margin = max(lip_above_rim, POUR_MARGIN)
+    for i, th in enumerate(thetas):
+        h = rim_z + lip_height(th, d_rim, H, dst.height - it_dst.z1, margin)
+        h = max(h, float(clear[i]))
         lip = np.array([lip_xy[0], lip_xy[1], h])
-        origin = lip - R.apply(lip_l)
-        poses.append(Pose.from_pq(origin, q))
+        poses.append(Pose.from_pq(lip - lip_l @ Rs[i].T, qs[i]))
     assert lip is not None
     return PourGeometry(thetas, poses, lip, w)
 
