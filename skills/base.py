@@ -488,6 +488,20 @@ class Skill(py_trees.behaviour.Behaviour):
                         f"{port.name}={value!r} is not in the scene (objects: {', '.join(sorted(present))})")
         return None
 
+    def check_holding(self, world: World, params: Mapping[str, Any], doing: str
+                      ) -> tuple[FailureReason, str] | None:
+        """The default preconditions, then: the ``hand`` holds ``object`` (place, pour, ...).
+        ``doing`` completes "cannot ... 'obj'" in the message ("place", "pour from")."""
+        problem = Skill.check_preconditions(self, world, params)
+        if problem:
+            return problem
+        held = world.held_object(params["hand"])
+        if held != params["object"]:
+            holding = f"holds {held!r}" if held else "is empty"
+            return (FailureReason.PRECONDITION,
+                    f"cannot {doing} {params['object']!r}: the {params['hand']} hand {holding}")
+        return None
+
     # --- py_trees hooks --------------------------------------------------------------------------
     def setup(self, **kwargs: Any) -> None:
         """Receive the executor: ``tree.setup(world=...)``. Other keyword arguments are ignored."""

@@ -76,12 +76,4 @@ class Place(Skill):
 
     def check_preconditions(self, world: World, params: Mapping[str, Any]
                             ) -> tuple[FailureReason, str] | None:
-        problem = super().check_preconditions(world, params)
-        if problem:
-            return problem
-        held = world.held_object(params["hand"])
-        if held != params["object"]:
-            holding = f"holds {held!r}" if held else "is empty"
-            return (FailureReason.PRECONDITION,
-                    f"cannot place {params['object']!r}: the {params['hand']} hand {holding}")
-        return None
+        return self.check_holding(world, params, "place")

@@ -56,12 +56,4 @@ class Pour(Skill):
 
     def check_preconditions(self, world: World, params: Mapping[str, Any]
                             ) -> tuple[FailureReason, str] | None:
-        problem = super().check_preconditions(world, params)
-        if problem:
-            return problem
-        held = world.held_object(params["hand"])
-        if held != params["object"]:
-            holding = f"holds {held!r}" if held else "is empty"
-            return (FailureReason.PRECONDITION,
-                    f"cannot pour from {params['object']!r}: the {params['hand']} hand {holding}")
-        return None
+        return self.check_holding(world, params, "pour from")

@@ -42,10 +42,20 @@ def markdown_table(out: dict) -> str:
              f"({m['machine']}); medians of repeated runs in one process.", "",
              "| stage | figure | value |", "|---|---|---|"]
     for st, res in out["stages"].items():
-        for k, v in res.items():
-            if isinstance(v, (int, float, str)) and k not in ("clip",):
+        for k, v in _flat(res):
+            if k not in ("clip",) and not k.endswith(".n"):
                 lines.append(f"| {st} | {k} | {v} |")
     return "\n".join(lines)
+
+
+def _flat(d: dict, prefix: str = ""):
+    """(dotted key, scalar) pairs of a nested result (per-scenario dicts of the sim stage)."""
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            yield from _flat(v, key + ".")
+        elif isinstance(v, (int, float, str)) and not isinstance(v, bool):
+            yield key, v
 
 
 def update_readme(path: str, out: dict) -> None:
