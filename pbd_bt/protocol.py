@@ -61,20 +61,38 @@ def run_protocol(quick: bool = False) -> dict[str, Any]:
             sc = replace(d, **c)
             exps.append({"demonstrator": dname, "condition": cname,
                          **{v: _f1(sc, p, onto, seeds) for v, p in variants.items()}})
-    sweep = {v: [] for v in variants}
+    # F1 vs tracker noise, separating the distance measure from the rest of the recogniser:
+    # the improved recogniser with the paper's centroid distance vs its box distance, on a cup
+    # (held near its centroid) and on a large watering can (held at its handle), and the paper's
+    # rules as published beside them
+    sweep_variants = {"paper": PAPER_BASELINE, "improved": Params(),
+                      # the centroid measure with the paper's centroid thresholds, all else improved
+                      "centroid": Params(distance="centroid", th_d_m=PAPER_BASELINE.th_d_m,
+                                         th_d_rel=PAPER_BASELINE.th_d_rel)}
+    objects = {"large": dict(large=True, active_label="watering can", target_label="plant"), "cup": {}}
+    sweep = {v: [] for v in sweep_variants}
+    sweep_by_object: dict[str, dict[str, list[float]]] = {o: {v: [] for v in sweep_variants} for o in objects}
     for lvl in NOISE_LEVELS:
-        for v, p in variants.items():
-            sweep[v].append(_f1(Script(noise=lvl, large=True, active_label="watering can", target_label="plant"),
-                                p, onto, seeds)["all"])
+        for o, kw in objects.items():
+            for v, p in sweep_variants.items():
+                f = _f1(Script(noise=lvl, **kw), p, onto, seeds)["all"]
+                sweep_by_object[o][v].append(f)
+                if o == "large":
+                    sweep[v].append(f)
     lines = [f"{'demonstrator':<15}{'condition':<15}{'paper F1':>10}{'improved F1':>13}"]
     for e in exps:
         lines.append(f"{e['demonstrator']:<15}{e['condition']:<15}{e['paper']['all']:>10.3f}{e['improved']['all']:>13.3f}")
     lines.append("")
-    lines.append("noise sweep (large object; F1 over all actions): level " + " ".join(f"{x:.2f}" for x in NOISE_LEVELS))
-    for v, ys in sweep.items():
-        lines.append(f"  {v:<9} " + " ".join(f"{y:.2f}" for y in ys))
+    lines.append("noise sweep (F1 over all actions) at tracker noise " + " ".join(f"{x:.2f}" for x in NOISE_LEVELS))
+    for o, by in sweep_by_object.items():
+        for v, ys in by.items():
+            lines.append(f"  {o:<6} {SWEEP_LABELS[v]:<40} " + " ".join(f"{y:.2f}" for y in ys))
     return {"seeds": seeds, "experiments": exps, "noise_levels": list(NOISE_LEVELS), "noise_sweep": sweep,
-            "table": "\n".join(lines)}
+            "noise_sweep_by_object": sweep_by_object, "table": "\n".join(lines)}
+
+
+SWEEP_LABELS = {"paper": "paper's rules (centroid, fixed thresholds)", "improved": "improved, box distance",
+                "centroid": "improved, centroid distance"}
 
 
 def write_protocol(res: dict[str, Any], out_dir: str | Path) -> dict[str, Path]:
@@ -86,15 +104,18 @@ def write_protocol(res: dict[str, Any], out_dir: str | Path) -> dict[str, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "protocol.json", "plot": out / "noise_sweep.png"}
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    labels = {"paper": "paper (centroid distance)", "improved": "improved (box distance)"}
-    for v, ys in res["noise_sweep"].items():
-        ax.plot(res["noise_levels"], ys, marker="o", label=labels.get(v, v))
-    ax.set_xlabel("tracker noise (fraction of object size)")
-    ax.set_ylabel("F1 (all actions)")
-    ax.set_ylim(0, 1.05)
-    ax.legend()
-    ax.set_title("large object: F1 vs noise")
+    by = res.get("noise_sweep_by_object") or {"large": res["noise_sweep"]}
+    fig, axes = plt.subplots(1, len(by), figsize=(4.6 * len(by), 3.4), squeeze=False)
+    titles = {"large": "large object held at one end (watering can)", "cup": "cup held near its centroid"}
+    styles = {"paper": ":", "centroid": "--", "improved": "-"}
+    for ax, (o, curves) in zip(axes[0], by.items()):
+        for v, ys in curves.items():
+            ax.plot(res["noise_levels"], ys, styles.get(v, "-"), marker="o", label=SWEEP_LABELS.get(v, v))
+        ax.set_xlabel("tracker noise (fraction of object size)")
+        ax.set_ylabel("F1 (all actions)")
+        ax.set_ylim(-0.02, 1.05)
+        ax.set_title(titles.get(o, o), fontsize=9)
+    axes[0][0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     with atomic_path(paths["plot"]) as tmp:
         fig.savefig(tmp, format="png", dpi=120)

@@ -77,3 +77,7 @@ def test_protocol_shows_where_the_paper_rules_break():
     clean = [e for e in res["experiments"] if e["condition"] == "clean"]
     assert all(e["paper"]["all"] == 1.0 and e["improved"]["all"] == 1.0 for e in clean)
     assert len(res["noise_sweep"]["paper"]) == len(res["noise_levels"])
+    by = res["noise_sweep_by_object"]
+    # the distance measure alone: the centroid fails the large object held at one end, not the cup
+    assert by["large"]["improved"][0] == 1.0 and by["large"]["centroid"][0] < 0.5
+    assert by["cup"]["centroid"][0] == 1.0 and by["cup"]["improved"][0] == 1.0
