@@ -11,6 +11,13 @@
 # Sources: COCO 2017 class names (id in brackets), KIT Bimanual Actions object classes
 # (Dreher et al. 2020; its data spells bottle "bottel"), the paper's scenarios, and the
 # descriptive names of the development videos.
+#
+# COCO classes deliberately left out (no track, never an action's object): the demonstrator
+# (person), furniture, appliances and electronics that stand on or by a table but are not picked
+# or placed by one hand (chair, couch, bed, toilet, tv, laptop, keyboard, microwave, oven,
+# toaster, sink, refrigerator), objects that are not on a table in such demonstrations (vehicles,
+# animals, street objects, bags, umbrella, tie, sports gear but the ball, hair drier), clock (mostly
+# a wall clock in the background) and frisbee (often a plate seen edge-on).
 format: pbd_bt.class_map/1
 classes:
   Bottle: [bottle, bottel, water bottle, oil bottle, milk bottle]   # COCO 39, KIT 6
@@ -44,6 +51,24 @@ classes:
   Plate: [plate, dish, dinner plate]
   CuttingBoard: [cutting board, cuttingboard, chopping board]        # KIT 3
   Coaster: [coaster]
-  Banana: [banana]                                                   # COCO 46, KIT 8
+  Banana: [banana, bananas]                                          # COCO 46, KIT 8
+  Apple: [apple, apples]                                             # COCO 47
+  Orange: [orange, oranges, tangerine, mandarin]                     # COCO 49
+  Broccoli: [broccoli]                                               # COCO 50
+  Carrot: [carrot, carrots]                                          # COCO 51
+  Sandwich: [sandwich]                                               # COCO 48
+  HotDog: [hot dog, hotdog]                                          # COCO 52
+  Pizza: [pizza]                                                     # COCO 53
+  Donut: [donut, doughnut]                                           # COCO 54
+  Cake: [cake]                                                       # COCO 55
+  Fork: [fork]                                                       # COCO 42
+  Scissors: [scissors]                                               # COCO 76
+  CellPhone: [cell phone, cellphone, phone, smartphone, mobile phone] # COCO 67
+  RemoteControl: [remote, remote control]                            # COCO 65
+  ComputerMouse: [mouse, computer mouse]                             # COCO 64
+  Book: [book]                                                       # COCO 73
+  Toothbrush: [toothbrush, tooth brush]                              # COCO 79
+  TeddyBear: [teddy bear, teddy, soft toy, stuffed animal]           # COCO 77
+  Ball: [sports ball, ball, tennis ball]                             # COCO 32
   Wood: [wood, wooden block, wooden wedge, wood block]               # KIT 11
   HardDrive: [hard drive, harddrive, hdd]                            # KIT 13

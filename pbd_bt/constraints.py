@@ -131,6 +131,9 @@ class FrameData:
     motion_floor: float
     lift: float
     sigma_above: float
+    #: how far an object's underside must rise above its rest to count as lifted (px or m);
+    #: 2D: see :meth:`rise_for`
+    rise: float = 0.0
 
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -171,6 +174,7 @@ class FrameData:
             motion_floor=params.motion_floor_m if metric else params.motion_floor_rel * s,
             lift=params.lift_m if metric else params.lift_rel * s,
             sigma_above=params.sigma_above_m if metric else params.sigma_above_rel * s,
+            rise=params.lift_rise_m if metric else params.lift_rise_rel * s,
         )
 
     # -- geometric arrays used by several constraints -----------------------------------------
@@ -207,6 +211,28 @@ class FrameData:
             p = self.params
             return self.th_d + (p.hand_point_extra_m if self.demo.dim == 3 else p.hand_point_extra_rel * self.scene.scale)
         return self.th_d
+
+    def rise_for(self, obj: str) -> float:
+        """How far ``obj``'s underside must rise to count as lifted: ``rise`` (3D: metres); in 2D
+        at most ``lift_rise_rel`` of the object's own resting diagonal (a small object next to
+        large ones is lifted less than the scene's scale)."""
+        if self.demo.dim == 3:
+            return self.rise
+        rest = self.scene.rest.get(obj)
+        if rest is None:
+            return self.rise
+        d = len(rest) // 2
+        own = float(np.linalg.norm(np.asarray(rest[d:], float) - np.asarray(rest[:d], float)))
+        return min(self.rise, self.params.lift_rise_rel * own) if np.isfinite(own) and own > 0 else self.rise
+
+    def underside_height(self, obj: str) -> np.ndarray:
+        """(F,) height of the object's underside along ``up`` (the box face furthest against
+        ``up``, as a coordinate that grows upwards: -y1 for image y down); NaN where unknown."""
+        b = self.boxes[obj]
+        d = b.shape[1] // 2
+        up = np.asarray(self.scene.up, float)
+        ax = int(np.argmax(np.abs(up)))
+        return -b[:, d + ax] if up[ax] < 0 else b[:, ax]
 
     def diagonal_angle(self, obj: str) -> np.ndarray:
         """(F,) elevation angle (deg) of the box diagonal v: atan2(vertical, horizontal extent).

@@ -44,6 +44,14 @@ class Params:
     #: An object counts as picked when it leaves its resting place by at least this much.
     lift_m: float = 0.05
     lift_rel: float = 0.35
+    #: ... and when its underside rises at least this far above where it rested (for th_n/2
+    #: frames): lifted, not slid along the table or nudged by a passing hand, and not a box that
+    #: grows or shrinks as a hand uncovers or covers the object. 2D: relative to the smaller of s
+    #: and the object's own resting diagonal (a small object is lifted little), along ``up``.
+    #: The picks of the real clips rise by 0.7-1.8 of their own diagonal, those of the KIT dev
+    #: set by 0.18-0.34 m (its boxes' resting noise: sd <= 4 mm).
+    lift_rise_m: float = 0.02
+    lift_rise_rel: float = 0.2
     #: C10 tilt: the box diagonal's elevation angle differs from its resting value by >= this (deg).
     sigma_angle_deg: float = 15.0
     #: Minimum fraction of a pour segment that must be tilted (C10).

@@ -5,13 +5,16 @@ Method (Memmesheimer et al., with the constraints of :mod:`pbd_bt.constraints`):
 1. initial scene analysis (:func:`pbd_bt.scene.analyse_scene`): table T, resting boxes, active /
    passive objects and affordances from the ontology;
 2. per hand h and active object o, *hold episodes*: runs of C5 (gaps bridged) of at least th_n
-   frames (C7) in which the object moves with the hand (C9 on at least th_n frames) and leaves
-   its resting place by ``lift``. One hand holds one object at a time: overlapping candidates for
-   the same hand keep the object that moved most with it. Episodes of the same (h, o) split by a
-   tracking loss are merged when the object did not come to rest in between;
+   frames (C7) in which the object moves with the hand (C9 on at least th_n frames), leaves
+   its resting place by ``lift`` and is lifted (its underside rises above its rest: a hand
+   that slides, knocks, covers or uncovers an object moves its box but does not lift it). One
+   hand holds one object at a time: overlapping candidates for the same hand keep the object
+   that moved most with it. Episodes of the same (h, o) split by a tracking loss are merged
+   when the object did not come to rest in between;
 3. action definitions (built-in ``pbd_bt/data/actions.yaml`` plus user files, same format)
-   turn episodes into actions: ``hold_start`` (pick), ``hold_end`` (place), ``during_hold``
-   (pour, or a user's stir);
+   turn episodes into actions: ``hold_start`` (pick), ``hold_end`` (place: only in an episode
+   that has a pick — a place without one is a hand leaving an object it was not seen to take),
+   ``during_hold`` (pour, or a user's stir);
 4. activities from a grammar file (:mod:`pbd_bt.activities`).
 """
 
@@ -217,8 +220,35 @@ def _rest_centroid(c: np.ndarray, lo: int, hi: int) -> np.ndarray | None:
     return None if len(seg) == 0 else np.median(seg, axis=0)
 
 
-def find_episodes(fd: FrameData) -> list[Episode]:
-    """All hold episodes, one object per hand at a time."""
+def lift_height(fd: FrameData, obj: str, start: int, end: int) -> float:
+    """How far ``obj``'s underside rose during frames ``start..end`` above where it rested when
+    the contact began (px or m, along ``up``), held for th_n/2 frames (one frame's box, a blurred
+    grasp, does not lift it); 0 without data.
+
+    A carried object is lifted off the table. A hand that slides or knocks an object along the
+    table moves it with the hand but does not lift it; a hand whose fingers cover and uncover an
+    object makes the tracker's box shrink and grow with the hand's motion, but from the side or
+    from the top: its underside stays where it rests.
+    """
+    settle = max(2, fd.th_n // 2)
+    under = fd.underside_height(obj)
+    seg = under[max(start - settle, 0):start + settle + 1]
+    seg = seg[np.isfinite(seg)]
+    k = max(1, fd.th_n // 2)
+    if not len(seg) or end - start + 1 < k:
+        return 0.0
+    rise = np.nan_to_num(under[start:end + 1] - float(np.median(seg)), nan=-np.inf)
+    held = np.lib.stride_tricks.sliding_window_view(rise, k).min(axis=1)
+    return float(max(0.0, held.max()))
+
+
+def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -> list[Episode]:
+    """All hold episodes, one object per hand at a time.
+
+    An episode needs the object to move with the hand on th_n frames (C9) and to leave its rest
+    by ``lift`` — and to be lifted (:func:`lift_height`, at least :meth:`FrameData.rise_for`).
+    Candidates that are not lifted are appended to ``rejected`` (with the reason) when given.
+    """
     cands: list[Episode] = []
     n = fd.n
     settle = max(2, fd.th_n // 2)
@@ -260,6 +290,16 @@ def find_episodes(fd: FrameData) -> list[Episode]:
                     motion_frames=moved, max_disp=maxd, starts_at_rest=at_rest,
                     near_fraction=float(np.mean(near[s:e + 1]))))
     cands = _merge_split(fd, cands)
+    carried = []
+    for ep in cands:
+        rise, need = lift_height(fd, ep.obj, ep.start, ep.end), fd.rise_for(ep.obj)
+        if rise >= need:
+            carried.append(ep)
+        elif rejected is not None:
+            rejected.append({"action": "hold", "hand": ep.hand, "object": ep.obj, "frames": [ep.start, ep.end],
+                             "why": f"not lifted: its underside rose by {rise:.3g} (< {need:.3g}) above where it "
+                                    "was when the contact began (slid, knocked or uncovered)"})
+    cands = carried
     # one object per hand at a time: drop a candidate overlapping a stronger one of the same hand
     cands.sort(key=lambda ep: (-ep.motion_frames * ep.max_disp, ep.start))
     kept: list[Episode] = []
@@ -528,27 +568,28 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
             params.stitch_dist_m if metric else params.stitch_dist_rel * float(scale_guess))
     scene = analyse_scene(demo, ontology, params)
     fd = FrameData.build(demo, scene, params)
-    episodes = find_episodes(fd)
-    actions: list[Action] = []
     rejected: list[dict[str, Any]] = []
+    episodes = find_episodes(fd, rejected)
+    actions: list[Action] = []
     for ep in episodes:
         info = scene.objects[ep.obj]
         same_hand_others = [x for x in episodes if x.hand != ep.hand]
-        for d in defs:
-            if not d.object.accepts(info):
-                continue
-            if d.phase == "hold_start":
-                a = _hold_start(fd, ep, d)
-                if a:
-                    actions.append(a)
-            elif d.phase == "hold_end":
-                a, why = _hold_end(fd, ep, d)
+        accepted = [d for d in defs if d.object.accepts(info)]
+        starts = [a for d in accepted if d.phase == "hold_start" and (a := _hold_start(fd, ep, d))]
+        actions += starts
+        for d in accepted:
+            if d.phase == "hold_end":
+                # a place ends a pick: without one in this hold (the object was already moving
+                # when the hand came, or was first seen in it) the "place" is as likely a hand
+                # leaving an object it never held
+                a, why = _hold_end(fd, ep, d) if starts else (None, "no pick in this hold (the object "
+                                                               "was not resting when the contact began)")
                 if a:
                     actions.append(a)
                 else:
                     rejected.append({"action": d.name, "hand": ep.hand, "object": ep.obj,
                                      "frames": [ep.start, ep.end], "why": why})
-            else:
+            elif d.phase == "during_hold":
                 actions.extend(_during(fd, ep, d, same_hand_others))
     actions = _partition_episodes(actions, episodes)
     # map positions back to the input's own frame indices

@@ -138,6 +138,25 @@ def test_no_pourable_object_names_pour(onto):
     assert isinstance(e.value, InputError)
 
 
+def test_food_and_handheld_items_never_stand_in_for_a_pour_source(onto):
+    # an apple, a phone or a fork can be picked and placed, but they lack pour: a watering can
+    # is replaced by the mug, never by them, and without a mug there is no substitute
+    scene = {"apple": "Apple", "banana": "banana", "phone": "cell phone", "fork": "Fork", "donut": "donut",
+             "plant": "Plant"}
+    with pytest.raises(GroundingError) as e:
+        ground({"watering_can": SOURCE, "plant": TARGET}, scene, onto)
+    for inst in ("apple", "banana", "phone", "fork", "donut"):
+        assert e.value.candidates[inst] == "lacks pour", inst
+    b = ground({"watering_can": SOURCE, "plant": TARGET}, scene | {"mug": "Mug"}, onto)
+    assert b["watering_can"].instance == "mug"
+    # nor receive a pour
+    with pytest.raises(GroundingError):
+        ground({"cup_1": {"pick", "pour"}, "bowl_1": TARGET}, {"cup_1": "Cup", "apple": "Apple", "book": "Book"}, onto)
+    # for a pick-and-place of a missing apple another fruit is the closest stand-in
+    b = ground({"apple_1": {"pick", "place"}}, {"phone": "CellPhone", "orange": "Orange", "mug": "Mug"}, onto)
+    assert (b["apple_1"].instance, b["apple_1"].substituted) == ("orange", True)
+
+
 def test_source_and_target_never_share_an_object(onto):
     req = {"cup_1": {"pick", "pour"}, "cup_2": TARGET}
     # One cup: it is cup_1 by name; cup_2 cannot be the same object, and nothing else can hold water.

@@ -204,6 +204,79 @@ def test_paper_passives(cls):
     assert "pick" not in o.g_l(cls)
 
 
+# Everyday tabletop objects beyond vessels (COCO classes): one-hand manipulable, not containers.
+TABLETOP_ITEMS = ["Apple", "Orange", "Banana", "Broccoli", "Carrot", "Sandwich", "HotDog", "Donut", "Fork",
+                  "Scissors", "CellPhone", "RemoteControl", "ComputerMouse", "Book", "Toothbrush", "TeddyBear", "Ball"]
+
+
+@pytest.mark.parametrize("cls", TABLETOP_ITEMS)
+def test_tabletop_items_are_picked_and_placed_but_never_poured(cls):
+    o = onto()
+    assert o.g_m(cls) is True and not o.is_passive(cls)
+    assert {"pick", "place"} <= o.g_l(cls)
+    # not containers: no pour source, no pour target, nothing to stir in
+    assert not {"pour", "accept_pouring", "contain", "accept_stirring", "support"} & o.g_l(cls)
+    assert not {"Pourable", "PourTarget", "StirTarget", "PlaceTarget"} & o.inferred_types(cls)
+    assert "Container" not in o.ancestors(cls)
+
+
+@pytest.mark.parametrize("cls", ["Cake", "Pizza"])
+def test_whole_cakes_and_pizzas_are_passive_food(cls):
+    # served whole and cut where they stand; a COCO "cake" is also often a printed box or a tin
+    o = onto()
+    assert o.g_m(cls) is False and o.is_passive(cls)
+    assert o.g_l(cls) == {"accept_cutting"} and o.inferred_types(cls) == {"Cuttable"}
+    assert o.ancestors(cls) == ["Food", "PhysicalObject"]
+    # Food is a mixed category, like Container
+    assert not o.g_m("Food") and not o.is_passive("Food")
+
+
+def test_hermit_classifies_the_tabletop_items(tmp_path):
+    o = Ontology.load(variant(tmp_path), cache=False)
+    assert o.reasoned
+    assert o.inferred_types("Apple") == {"Cuttable"}          # Fruit: accept_cutting
+    assert o.inferred_types("Carrot") == {"Cuttable"}         # Vegetable
+    assert o.inferred_types("Scissors") == {"CuttingTool"}
+    for c in ["CellPhone", "Book", "Ball", "Fork", "Donut"]:
+        assert o.inferred_types(c) == frozenset(), c
+    assert o.ancestors("Apple") == ["Fruit", "Food", "PhysicalObject"]
+    assert o.ancestors("Banana") == ["Fruit", "Food", "PhysicalObject"]
+    assert o.ancestors("Ball") == ["Toy", "HandheldItem", "PhysicalObject"]
+    # the reasoner and the structural reading agree on the new classes too
+    s = Ontology.load(variant(tmp_path, name="structural.owl"), reason=False, cache=False)
+    for c in TABLETOP_ITEMS:
+        assert s.g_l(c) == o.g_l(c) and s.inferred_types(c) == o.inferred_types(c), c
+
+
+def test_a_tabletop_item_that_is_also_passive_is_unsatisfiable(tmp_path):
+    bad = variant(tmp_path, "Apple", f'<rdfs:subClassOf rdf:resource="{NS}PassiveObject"/>\n')
+    with pytest.raises(OntologyError, match="Apple"):
+        Ontology.load(bad, cache=False)
+
+
+def test_every_coco_class_is_mapped_or_left_out_on_purpose():
+    # COCO classes that are not one-hand tabletop objects give no track (video.make_class_filter):
+    # the demonstrator, furniture and appliances (never picked), outdoor things, wall clocks, frisbees
+    # (a plate seen edge-on). Adding one is a decision, so this list must be edited with it.
+    from pbd_bt.observe.detections import COCO80
+    left_out = {"person", "bicycle", "car", "motorcycle", "airplane", "bus", "train", "truck", "boat",
+                "traffic light", "fire hydrant", "stop sign", "parking meter", "bench", "bird", "cat", "dog",
+                "horse", "sheep", "cow", "elephant", "bear", "zebra", "giraffe", "backpack", "umbrella",
+                "handbag", "tie", "suitcase", "frisbee", "skis", "snowboard", "kite", "baseball bat",
+                "baseball glove", "skateboard", "surfboard", "tennis racket", "chair", "couch", "bed",
+                "toilet", "tv", "laptop", "keyboard", "microwave", "oven", "toaster", "sink", "refrigerator",
+                "clock", "hair drier"}
+    o = onto()
+    for name in COCO80:
+        if name in left_out:
+            assert o.resolve(name) is None, name
+        else:
+            cls = o.resolve(name)
+            assert cls is not None, name
+            # a mapped COCO class is an object of the demonstration, in one role
+            assert o.g_m(cls) != o.is_passive(cls), name
+
+
 def test_every_leaf_is_exactly_one_of_active_or_passive():
     o = onto()
     for c in o.classes(leaves_only=True):
@@ -255,12 +328,17 @@ def test_unknown_names_raise_with_close_matches():
     ("spaghetti box", "Spaghetti"),   # rdfs:label of Spaghetti
     ("piece of wood", "Wood"),        # rdfs:label of Wood
     ("black tray", "Tray"), ("small box", "Box"), ("purple plate", "Plate"), ("red snack bag", "Bag"),
+    ("cell phone", "CellPhone"), ("cell_phone_1", "CellPhone"), ("mouse", "ComputerMouse"),
+    ("remote", "RemoteControl"), ("sports ball", "Ball"), ("teddy bear", "TeddyBear"), ("hot dog", "HotDog"),
+    ("hot_dog_2", "HotDog"), ("apple", "Apple"), ("green apple", "Apple"), ("orange", "Orange"),
+    ("orange cup", "Cup"), ("fork", "Fork"), ("scissors", "Scissors"), ("book", "Book"), ("cake", "Cake"),
 ])
 def test_resolve(name, cls):
     assert onto().resolve(name) == cls
 
 
-@pytest.mark.parametrize("name", ["left hand", "right hand_1", "person", "spaceship", "", "_1", "hand tools rack"])
+@pytest.mark.parametrize("name", ["left hand", "right hand_1", "person", "spaceship", "", "_1", "hand tools rack",
+                                  "laptop", "keyboard", "tv", "chair", "clock", "sink"])
 def test_resolve_unknown_is_none(name):
     assert onto().resolve(name) is None
 

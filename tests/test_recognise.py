@@ -15,7 +15,7 @@ from pbd_bt.errors import InputError
 from pbd_bt.evaluate import TruthAction, evaluate, load_kit_truth, match_actions
 from pbd_bt.params import PAPER_BASELINE, Params
 from pbd_bt.recognise import parse_action_defs, recognise
-from pbd_bt.synthetic import Script, make_demo
+from pbd_bt.synthetic import CONTACT_KINDS, Script, make_contact_demo, make_demo
 
 
 def truth_of(gt):
@@ -64,6 +64,70 @@ def test_idle_hand_yields_no_actions(ontology):
     still = demo.with_(hands={k: h.__class__(k, np.tile(h.position[:1], (demo.n_frames, 1))) for k, h in demo.hands.items()},
                        objects={k: o.__class__(k, o.label, np.tile(o.box[:1], (demo.n_frames, 1))) for k, o in demo.objects.items()})
     assert recognise(still, ontology).sequence.actions == ()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kind", CONTACT_KINDS)
+def test_a_hand_touching_an_object_without_lifting_it_is_no_pick_and_no_place(kind, dim, ontology):
+    # the recogniser's weakness (4): a hand that knocks, slides, covers or uncovers an object, or
+    # rests beside it, moves its box with the hand; before the lift check these streams gave
+    # picks and places (nudge: places without a pick)
+    candidates = 0
+    for hand, noise, seed in [("right", 0.0, 0), ("left", 0.03, 1), ("right", 0.05, 2)]:
+        demo, truth = make_contact_demo(kind, dim=dim, hand=hand, noise=noise, seed=seed)
+        assert truth == []
+        rec = recognise(demo, ontology)
+        assert rec.sequence.actions == (), (kind, hand, noise, rec.sequence.actions)
+        # a hold candidate (the object moved with the hand, away from its rest), rejected because
+        # the object was not lifted
+        candidates += any(r["action"] == "hold" and r["why"].startswith("not lifted") for r in rec.rejected)
+    assert candidates >= (0 if kind == "rest" else 2)
+
+
+def test_a_place_needs_a_pick_in_the_same_hold(ontology):
+    # the clip starts while the object is being lifted: the hold has no visible pick, so its end
+    # is no place either (before: a place without a pick)
+    demo, gt = make_demo(Script(pour=False, speed=2.0))
+    cut = gt[0].end_frame - 3
+    clipped = demo.with_(frames=demo.frames[cut:] - cut,
+                         hands={k: h.__class__(k, h.position[cut:]) for k, h in demo.hands.items()},
+                         objects={k: o.__class__(k, o.label, o.box[cut:]) for k, o in demo.objects.items()})
+    rec = recognise(clipped, ontology)
+    assert len(rec.episodes) == 1 and not rec.episodes[0].starts_at_rest
+    assert rec.sequence.actions == ()
+    assert any(r["action"] == "place" and r["why"].startswith("no pick in this hold") for r in rec.rejected)
+    # the whole clip: pick and place
+    assert [a.action for a in recognise(demo, ontology).sequence.actions] == ["pick", "place"]
+
+
+def test_every_place_follows_a_pick_of_the_same_object_by_the_same_hand(ontology):
+    scripts = [Script(), Script(dim=3), Script(hand="left", noise=0.03, seed=4), Script(pour=False, speed=2.0),
+               Script(drop_rate=0.1, seed=5), Script(occlusion=10), Script(id_switch=True)]
+    demos = [make_demo(s)[0] for s in scripts] + [make_contact_demo(k, noise=0.03, seed=3)[0] for k in CONTACT_KINDS]
+    for demo in demos:
+        rec = recognise(demo, ontology)
+        for ep in rec.episodes:
+            mine = [a for a in rec.sequence.actions if a.hand == ep.hand and a.object == ep.obj
+                    and ep.start <= a.start_frame <= ep.end + 1]
+            names = [a.action for a in sorted(mine, key=lambda a: a.start_frame)]
+            if "place" in names:
+                assert names[0] == "pick" and names[-1] == "place", names
+
+
+def test_a_one_frame_jump_of_the_box_is_no_lift(ontology):
+    # a drag along the table with the box's underside jumping up on one frame (a blurred box) or
+    # on two: not lifted; held for th_n/2 frames (3 at 30 fps): lifted
+    from pbd_bt.recognise import lift_height
+    demo, _ = make_contact_demo("drag")
+    fd = recognise(demo, ontology).frame_data
+    base = lift_height(fd, "cup_1", 20, 100)
+    assert base == 0.0
+    for frames, lifted in [(1, False), (2, False), (3, True), (8, True)]:
+        box = demo.objects["cup_1"].box.copy()
+        box[60:60 + frames, 1::2] -= 60.0   # the whole box 60 px higher (0.5 s)
+        d2 = demo.with_(objects={**demo.objects, "cup_1": demo.objects["cup_1"].__class__("cup_1", "cup", box)})
+        fd2 = recognise(d2, ontology).frame_data
+        assert (lift_height(fd2, "cup_1", 20, 100) >= fd2.rise_for("cup_1")) is lifted, frames
 
 
 def test_unknown_objects_are_ignored_with_a_warning(ontology, capsys):

@@ -388,6 +388,24 @@ def test_a_box_of_another_class_refinds_a_carried_object_only_where_it_was_carri
     assert list(tr) == ["cup_1"] and not tr["cup_1"].present()[35:].any()
 
 
+def test_a_box_of_another_tracked_class_refinds_a_carried_object_instead_of_starting_a_track():
+    # the same, but "cell phone" is a class the caller tracks (the ontology knows phones): the box
+    # where the hand put the cup down is still the cup, not a new phone
+    per, hands = carry_scene(redetect=False)
+    per = per[:35] + [dets((box(300, 200, 34, 44), "cell phone", 0.5))] * 15
+    tr, _ = run_tracker(per, hands, foreign=[Detections.empty()] * 50)
+    assert list(tr) == ["cup_1"] and tr["cup_1"].label == "cup"
+    assert tr["cup_1"].present()[35:].all()
+    # far from where the hand carried it, it is a phone of its own
+    per2 = per[:35] + [dets((box(500, 400, 34, 44), "cell phone", 0.5))] * 15
+    tr, _ = run_tracker(per2, hands, foreign=[Detections.empty()] * 50)
+    assert sorted(tr) == ["cell_phone_1", "cup_1"] and not tr["cup_1"].present()[35:].any()
+    # without ``foreign`` (the caller's classes are identities, not a classifier's guesses) the
+    # box is never taken for another class's object
+    tr, _ = run_tracker(per, hands)
+    assert sorted(tr) == ["cell_phone_1", "cup_1"]
+
+
 def test_hand_roll_kept_only_where_the_label_agrees_with_the_side():
     # one hand, the model's label flips to the other side on frames 3-4 (its landmarks then are
     # fitted to the other hand: index and little finger swapped)

@@ -391,6 +391,7 @@ class IoUTracker:
             groups.setdefault(self._key(dets, i), []).append(i)
         matched_tracks: set[int] = set()
         matched_boxes: list[np.ndarray] = []
+        unborn: list[tuple[str, int]] = []  # (group, index) of boxes no track took: new tracks
         for g in dict.fromkeys(list(groups) + [t.group for t in self._live]):
             det_idx = groups.get(g, [])
             tracks = [t for t in self._live if t.group == g]
@@ -410,16 +411,13 @@ class IoUTracker:
                 if cfg.birth_containment is not None and group_boxes and \
                         _containment(dets.boxes[j], np.stack(group_boxes)).max() > cfg.birth_containment:
                     continue
-                self._serial += 1
-                t = _Track(self._serial, g, classifier=dets.groups is None)
-                self._add(t, row, dets.boxes[j], dets.scores[j], dets.labels[j], orig[j], hand_boxes)
-                t.confirmed = cfg.min_hits <= 1
-                self._live.append(t)
-                matched_tracks.add(id(t))
-                matched_boxes.append(dets.boxes[j])
+                unborn.append((g, j))
+        # births wait until the carried objects have had the boxes of other classes (below)
+        unborn_boxes = [dets.boxes[j] for _, j in unborn]
         # weak boxes of a tracked kind within reach of a hand: extend a confirmed track, never start one
+        weak_used: set[int] = set()
         if len(weak) and len(hand_boxes):
-            taken = np.stack(matched_boxes) if matched_boxes else np.zeros((0, 4))
+            taken = np.stack(matched_boxes + unborn_boxes) if matched_boxes or unborn_boxes else np.zeros((0, 4))
             wg: dict[str, list[int]] = {}
             for i in range(len(weak)):
                 b = weak.boxes[i]
@@ -435,21 +433,44 @@ class IoUTracker:
                     self._add(tracks[ti], row, weak.boxes[j], weak.scores[j], weak.labels[j], weak_orig[j], hand_boxes)
                     matched_tracks.add(id(tracks[ti]))
                     matched_boxes.append(weak.boxes[j])
+                    weak_used.add(j)
         # any-class boxes where a carried object should be: found again (its class is unreliable
-        # while held: seen from the top, partly hidden)
-        if foreign is not None and len(foreign):
+        # while held: seen from the top, partly hidden). With ``foreign`` (the caller's classes are
+        # a classifier's guesses) that includes the boxes of tracked classes no track took — the
+        # can on the tray seen as "cell phone" is the can, not a new object
+        born_by_carry: set[int] = set()
+        if foreign is not None:
             lo = cfg.score_threshold if low is None else min(cfg.score_threshold, low)
-            fb = foreign.boxes[foreign.scores >= lo]
-            taken = np.stack(matched_boxes) if matched_boxes else np.zeros((0, 4))
+            fb = foreign.boxes[foreign.scores >= lo] if len(foreign) else np.zeros((0, 4))
+            taken = np.stack(matched_boxes + unborn_boxes) if matched_boxes or unborn_boxes else np.zeros((0, 4))
             if len(fb) and len(taken):
                 fb = fb[iou_matrix(fb, taken).max(axis=1) <= 0.5]
+            spare_weak = [i for i in range(len(weak)) if i not in weak_used]
+            wb = weak.boxes[spare_weak] if spare_weak else np.zeros((0, 4))
+            if len(wb) and matched_boxes:
+                wb = wb[iou_matrix(wb, np.stack(matched_boxes)).max(axis=1) <= 0.5]
+            ub = np.stack(unborn_boxes) if unborn_boxes else np.zeros((0, 4))
+            cand = np.concatenate([ub, fb.reshape(-1, 4), wb.reshape(-1, 4)])
             tracks = [t for t in self._live if t.confirmed and id(t) not in matched_tracks
                       and t.carried_box() is not None and t.last_row < row]
-            if len(fb) and tracks:
-                for ti, dj in self._associate(row, tracks, fb, strict=True):
+            if len(cand) and tracks:
+                for ti, dj in self._associate(row, tracks, cand, strict=True):
                     t = tracks[ti]
-                    self._add(t, row, fb[dj], float("nan"), None, -1, hand_boxes)
+                    self._add(t, row, cand[dj], float("nan"), None, -1, hand_boxes)
                     matched_tracks.add(id(t))
+                    matched_boxes.append(cand[dj])
+                    if dj < len(ub):
+                        born_by_carry.add(dj)
+        for k, (g, j) in enumerate(unborn):
+            if k in born_by_carry:
+                continue
+            self._serial += 1
+            t = _Track(self._serial, g, classifier=dets.groups is None)
+            self._add(t, row, dets.boxes[j], dets.scores[j], dets.labels[j], orig[j], hand_boxes)
+            t.confirmed = cfg.min_hits <= 1
+            self._live.append(t)
+            matched_tracks.add(id(t))
+            matched_boxes.append(dets.boxes[j])
         for t in self._live:  # the held-object hypothesis on rows the object was not found
             if id(t) not in matched_tracks and t.confirmed:
                 cb = t.carried_box()

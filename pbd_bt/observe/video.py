@@ -44,7 +44,9 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 DEFAULT_FPS = 30.0
 #: COCO classes kept when the ontology module cannot be loaded (the tabletop ones it models).
 FALLBACK_CLASSES = frozenset({"bottle", "wine glass", "cup", "bowl", "vase", "potted plant", "dining table",
-                              "spoon", "knife", "fork", "banana", "apple", "orange"})
+                              "spoon", "knife", "fork", "banana", "apple", "orange", "broccoli", "carrot",
+                              "sandwich", "hot dog", "pizza", "donut", "cake", "scissors", "cell phone",
+                              "remote", "mouse", "book", "toothbrush", "teddy bear", "sports ball"})
 
 
 @dataclass
