@@ -418,7 +418,8 @@ def hand_turned(fd: FrameData, h: str, o: str) -> np.ndarray:
 class C11OnTable(Constraint):
     id = "C11"
     roles = ("o",)
-    description = "t_tl < p_c < t_br: the object is on the table (3D: resting at table height)"
+    description = ("t_tl < p_c < t_br: the object is on the table (2D: the bottom of its box by "
+                   "default; 3D: resting at table height)")
 
     def evaluate(self, fd, *, o, **_):
         T = fd.scene.table
@@ -427,6 +428,21 @@ class C11OnTable(Constraint):
         c = fd.centroids[o]
         d = c.shape[1]
         up = fd.scene.up
+        if d == 2 and fd.scene.table_height is None and fd.params.on_table == "bottom":
+            # where a resting object touches the table: its box's lowest edge along up
+            b = fd.boxes[o]
+            axis = int(np.argmax(np.abs(up)))
+            c = c.copy()
+            c[:, axis] = np.where(up[axis] > 0, b[:, axis], b[:, d + axis])
+            # only T's near edge (toward the camera, down the image) gets a tolerance: a resting
+            # object there may be cut by the frame's border or overhang the detected table box;
+            # at the far edge, a bottom above T means the object is lifted
+            tol = fd.params.on_table_tol_rel * fd.scene.scale
+            T = T.copy()
+            if up[axis] < 0:
+                T[d + axis] += tol
+            else:
+                T[axis] -= tol
         _, hc = vertical_split(c, up)
         _, hlo = vertical_split(T[:d][None], up)
         _, hhi = vertical_split(T[d:][None], up)

@@ -22,6 +22,14 @@ class Params:
     #: ``box``: hand-to-box distance (the object's nearest surface; robust for large objects such
     #: as a watering can or a whisk held at one end). ``centroid``: the paper's |p_c - h|.
     distance: str = "box"
+    #: C11 in 2D: which point of the object must lie in the table region T. ``bottom``: the
+    #: centre of the box's lowest edge, where a resting object touches the table (a tall bottle at
+    #: the table's far edge has its centroid above the table's image region); ``centroid``: the
+    #: paper's t_tl < p_c < t_br.
+    on_table: str = "bottom"
+    #: 2D ``bottom`` mode: tolerance of that point beyond T's near edge (toward the camera), times
+    #: the object scale s (a box cut by the frame's border, a table box a few px short).
+    on_table_tol_rel: float = 0.15
     #: th_d for C5/C6 in 3D (metres).
     th_d_m: float = 0.05
     #: th_d for C5/C6 in 2D, as a multiple of the object scale s.
@@ -122,6 +130,8 @@ class Params:
         params = cls(**values)
         if params.distance not in ("box", "centroid"):
             raise InputError(f"distance must be 'box' or 'centroid', got {params.distance!r}", path=str(p))
+        if params.on_table not in ("bottom", "centroid"):
+            raise InputError(f"on_table must be 'bottom' or 'centroid', got {params.on_table!r}", path=str(p))
         return params
 
     def to_dict(self) -> dict[str, Any]:
@@ -134,4 +144,4 @@ class Params:
 #: The paper's rules as published: hand-to-centroid distance, fixed thresholds.
 #: th_d is larger than the improved recogniser's because it is measured to the centroid: a hand
 #: grasping a cup is about half the cup's width plus the wrist's offset from the centroid.
-PAPER_BASELINE = Params(distance="centroid", th_d_m=0.12, th_d_rel=0.6, stitch_ids=False)
+PAPER_BASELINE = Params(distance="centroid", on_table="centroid", th_d_m=0.12, th_d_rel=0.6, stitch_ids=False)

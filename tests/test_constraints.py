@@ -159,6 +159,20 @@ def test_c11_on_table_2d():
     assert C11OnTable().evaluate(fd, o="cup_1").tolist() == [True, False, False]
 
 
+def test_c11_2d_uses_where_the_object_stands_not_its_centroid():
+    # T from a detected table box spanning y 250..460 (scale s = 100 px): a tall bottle at the
+    # far edge stands on it (bottom y 270) with its centroid above T (y 200); a can at the near
+    # edge, its box 15 px past T (= the 0.15 s tolerance there); a lifted cup (bottom y 200); a
+    # box 40 px past the near edge (not on this table)
+    table = np.array([0, 250, 600, 460.0])
+    boxes = [[100, 130, 140, 270], [100, 420, 140, 475], [100, 100, 140, 200], [100, 420, 140, 500]]
+    demo, infos = tiny([[0, 0]] * 4, boxes)
+    bottom = C11OnTable().evaluate(fd_of(demo, infos, table=table), o="cup_1").tolist()
+    assert bottom == [True, True, False, False]
+    centroid = C11OnTable().evaluate(fd_of(demo, infos, Params(on_table="centroid"), table=table), o="cup_1")
+    assert centroid.tolist() == [False, True, False, True]  # the paper's rule: the centroid in T
+
+
 def test_c12_above():
     # bowl box 300..400 x 300..350; cup above it, beside it (gap 60 px > sigma 35), and below it
     above = [320, 150, 360, 250]
