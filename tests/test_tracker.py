@@ -264,7 +264,8 @@ def test_nms_without_opencv_matches(monkeypatch):
     boxes = np.column_stack([xy, xy + rng.uniform(20, 60, (40, 2))])
     scores = rng.uniform(0.1, 1.0, 40)
     keys = list(rng.choice(["cup", "bowl"], 40))
-    pytest.importorskip("cv2")
+    import cv2  # required (the set-up installs OpenCV): the library NMS is the one compared against
+    assert hasattr(cv2.dnn, "NMSBoxes")
     with_cv = sorted(nms(boxes, scores, keys, 0.5, 0.2).tolist())
     monkeypatch.setitem(sys.modules, "cv2", None)
     assert sorted(nms(boxes, scores, keys, 0.5, 0.2).tolist()) == with_cv
