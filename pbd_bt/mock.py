@@ -312,7 +312,8 @@ class RunReport:
         return "\n".join(lines)
 
 
-def _path(behaviour: Any) -> str:
+def behaviour_path(behaviour: Any) -> str:
+    """``root/child/leaf``: a behaviour's names from the root down (the reports' leaf paths)."""
     names = []
     while behaviour is not None:
         names.append(behaviour.name)
@@ -374,7 +375,7 @@ def _in_tree_order(root: Any) -> list[dict[str, Any]]:
     for behaviour in _preorder(root):
         if isinstance(behaviour, Skill):
             entry = behaviour.report()
-            entry["path"] = _path(behaviour)
+            entry["path"] = behaviour_path(behaviour)
             leaves.append(entry)
     return leaves
 

@@ -151,12 +151,7 @@ def _is_tree(obj: Any) -> bool:
 def _leaf_reports(root: Any, world: Any) -> list[dict[str, Any]]:
     """Per leaf: a skill's own report() if it has one, else status and message; plus the jobs
     the world ran for it (by node name)."""
-    def path_of(b: Any) -> str:
-        names = []
-        while b is not None:
-            names.append(b.name)
-            b = b.parent
-        return "/".join(reversed(names))
+    from ..mock import behaviour_path
 
     def preorder(b: Any) -> list[Any]:
         out = [b]
@@ -177,7 +172,7 @@ def _leaf_reports(root: Any, world: Any) -> list[dict[str, Any]]:
             entry = {"name": b.name, "skill": getattr(b, "skill_name", type(b).__name__),
                      "status": b.status.value.lower(), "reason": None, "message": b.feedback_message,
                      "ticks": None, "attempts": None, "metrics": {}}
-        entry["path"] = path_of(b)
+        entry["path"] = behaviour_path(b)
         # Skills keep their own attempts (with the job metrics); other behaviours (hand-written
         # test leaves) get the world's records of jobs started under their name.
         recs = [] if "attempts" in entry else jobs_by_leaf.get(b.name, [])
