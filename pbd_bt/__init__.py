@@ -11,4 +11,4 @@ Pipeline (one way, typed hand-offs)::
 
 __version__ = "0.1.0"
 
-from .errors import PbdBtError, InputError  # noqa: E402,F401
+from pbd_bt.errors import PbdBtError, InputError  # noqa: E402,F401

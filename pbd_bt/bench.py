@@ -25,13 +25,13 @@ def _median_time(fn: Callable[[], Any], repeats: int) -> float:
 def bench_recognise(quick: bool = False) -> dict[str, Any]:
     """Frames/s of the whole recogniser on a long synthetic stream, and of the frame-level
     constraints vectorised vs the per-frame reference loop (same inputs, same process)."""
-    from .constraints import FrameData
-    from .ontology import Ontology
-    from .params import Params
-    from .recognise import recognise
-    from .reference import all_frame_constraints, all_frame_constraints_loop
-    from .scene import analyse_scene
-    from .synthetic import long_demo
+    from pbd_bt.recognise.constraints import FrameData
+    from pbd_bt.knowledge.ontology import Ontology
+    from pbd_bt.recognise.params import Params
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.recognise.reference import all_frame_constraints, all_frame_constraints_loop
+    from pbd_bt.recognise.scene_analysis import analyse_scene
+    from pbd_bt.synth.streams import long_demo
 
     onto = Ontology.load()
     demo = long_demo(repeats=20 if quick else 200)
@@ -58,8 +58,8 @@ def bench_recognise(quick: bool = False) -> dict[str, Any]:
 
 STAGES: dict[str, str] = {
     "recognise": "pbd_bt.bench:bench_recognise",
-    "compile": "pbd_bt.bench_compile:bench_compile",
-    "sim": "pbd_bt.sim.bench:bench_sim",
+    "compile": "pbd_bt.tree.bench:bench_compile",
+    "sim": "pbd_bt.execute.sim.bench:bench_sim",
     "observe": "pbd_bt.observe.bench:bench_observe",
 }
 

@@ -11,8 +11,8 @@ import importlib
 import pkgutil
 import sys
 
-from . import __version__
-from .errors import PbdBtError
+from pbd_bt import __version__
+from pbd_bt.errors import PbdBtError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Programming by demonstration: demonstration -> actions -> behaviour tree -> simulation.")
     parser.add_argument("--version", action="version", version=f"pbd-bt {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    from . import commands
+    from pbd_bt import commands
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         module = importlib.import_module(f"{commands.__name__}.{info.name}")
         register = getattr(module, "register", None)

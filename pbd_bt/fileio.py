@@ -55,7 +55,7 @@ def write_json_atomic(path: str | os.PathLike, data: Any, *, indent: int | None 
 def read_json(path: str | os.PathLike, what: str = "file", expected: str | None = None) -> Any:
     """Parse a JSON file; a missing, empty or malformed file is an :class:`InputError` naming the
     file (and the line of a syntax error)."""
-    from .errors import InputError
+    from pbd_bt.errors import InputError
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")

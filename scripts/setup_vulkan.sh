@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # Make a Vulkan driver SAPIEN accepts available, for rendering (videos, ManiSkill envs).
 #
-# Physics never needs this: pbd_bt.sim runs PhysX with no render device. Only rendering does.
+# Physics never needs this: pbd_bt.execute.sim runs PhysX with no render device. Only rendering does.
 # SAPIEN 3 rejects Debian 12's own lavapipe (Mesa 22); Mesa >= 25 lavapipe from Debian's
 # bookworm-backports suite works on CPU. This script
 #   1. does nothing when an ICD json for a Mesa >= 25 lavapipe (or any non-lavapipe ICD, e.g.
 #      a GPU vendor's) is already installed;
 #   2. otherwise adds bookworm-backports to the apt sources (once) and installs
 #      mesa-vulkan-drivers + libvulkan1 from it.
-# It exports nothing: pbd_bt.sim.vulkan finds the lavapipe ICD json and sets VK_ICD_FILENAMES
+# It exports nothing: pbd_bt.execute.sim.vulkan finds the lavapipe ICD json and sets VK_ICD_FILENAMES
 # for its own process just before the renderer is imported.
 # Set PBD_BT_SKIP_VULKAN=1 to skip (physics-only machines, CI without rendering).
 set -euo pipefail

@@ -6,15 +6,15 @@ point of the ``pbd_bt.skills`` group points here). Public API::
     from pbd_bt_skills import Skill, Port, register_skill, default_registry
 """
 
-from .base import (LAST_FAILURE_KEY, NO_DEFAULT, Attempt, JobParams, ParamProblem, Port, Skill,
+from pbd_bt.skill.base import (LAST_FAILURE_KEY, NO_DEFAULT, Attempt, JobParams, ParamProblem, Port, Skill,
                    is_ref, is_valid_key, ref_key)
-from .registry import (ENTRY_POINT_GROUP, PluginError, SkillRegistrationError, SkillRegistry,
+from pbd_bt.skill.registry import (ENTRY_POINT_GROUP, PluginError, SkillRegistrationError, SkillRegistry,
                        UnknownSkillError, default_registry, get_skill, manifest, register_skill,
                        skill_names)
-from . import grasp, place, pour  # noqa: E402  (registers the built-ins)
-from .grasp import Grasp
-from .place import Place
-from .pour import Pour
+from pbd_bt_skills import grasp, place, pour  # noqa: E402  (registers the built-ins)
+from pbd_bt_skills.grasp import Grasp
+from pbd_bt_skills.place import Place
+from pbd_bt_skills.pour import Pour
 
 __all__ = [
     "Attempt", "ENTRY_POINT_GROUP", "Grasp", "JobParams", "LAST_FAILURE_KEY", "NO_DEFAULT",

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from pbd_bt.world import FailureReason, World
+from pbd_bt.execute.world import FailureReason, World
 
-from .base import HAND_PORT, ParamProblem, Port, Skill, is_ref
-from .registry import register_skill
+from pbd_bt.skill.base import HAND_PORT, ParamProblem, Port, Skill, is_ref
+from pbd_bt.skill.registry import register_skill
 
 
 @register_skill("pour")

@@ -41,5 +41,5 @@ def shared_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def ontology():
-    from pbd_bt.ontology import Ontology
+    from pbd_bt.knowledge.ontology import Ontology
     return Ontology.load()

@@ -7,12 +7,12 @@ import re
 import py_trees
 import pytest
 
-from pbd_bt.btxml import (XElem, from_xml, load_xml, parse_with_py_trees, parse_xml_safely,
+from pbd_bt.tree.btxml import (XElem, from_xml, load_xml, parse_with_py_trees, parse_xml_safely,
                           save_xml, to_xml)
 from pbd_bt.errors import ValidationError
-from pbd_bt.mock import MockWorld
+from pbd_bt.execute.mock import MockWorld
 from pbd_bt.resources import data_dir
-from pbd_bt.trees import (Inverter, Parallel, Provenance, Retry, Selector, Sequence, SkillNode,
+from pbd_bt.tree.spec import (Inverter, Parallel, Provenance, Retry, Selector, Sequence, SkillNode,
                           Substitution, SubtreeRef, Timeout, TreeSpec, TreeValidationError,
                           build_root, load_tree, normalise_tree, seed_blackboard)
 from pbd_bt_skills import Skill, default_registry

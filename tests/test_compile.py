@@ -9,20 +9,20 @@ from pathlib import Path
 
 import pytest
 
-from pbd_bt.actions import Action, ActionSequence
-from pbd_bt.compile import CompileError, compile_actions
-from pbd_bt.grounding import GroundingError, load_scene_objects
-from pbd_bt.mock import MockWorld, mock_objects, run_mock
-from pbd_bt.recognise import recognise
-from pbd_bt.synthetic import Script, make_demo
-from pbd_bt.trees import SkillNode, SubtreeRef, build_tree, dumps_tree, iter_nodes, loads_tree
+from pbd_bt.recognise.action_defs import Action, ActionSequence
+from pbd_bt.tree.compile import CompileError, compile_actions
+from pbd_bt.tree.grounding import GroundingError, load_scene_objects
+from pbd_bt.execute.mock import MockWorld, mock_objects, run_mock
+from pbd_bt.recognise.recogniser import recognise
+from pbd_bt.synth.streams import Script, make_demo
+from pbd_bt.tree.spec import SkillNode, SubtreeRef, build_tree, dumps_tree, iter_nodes, loads_tree
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 def _primary(node):
     """Skill leaves in order, leaving out the recovery branches (re-grasp and redo)."""
-    from pbd_bt.trees import children_of
+    from pbd_bt.tree.spec import children_of
     if isinstance(node, SkillNode):
         return [node]
     if node.provenance is not None and (node.provenance.note or "").startswith("recovery"):
@@ -150,7 +150,7 @@ def test_substitution_without_the_watering_can(ontology):
 
 
 def test_dev_takes_compile_validate_round_trip_xml_and_mock(kit_takes, ontology, tmp_path):
-    from pbd_bt.btxml import parse_with_py_trees, to_xml
+    from pbd_bt.tree.btxml import parse_with_py_trees, to_xml
     from pbd_bt.observe.kit import load_kit
     for t in range(10):
         seq = recognise(load_kit(kit_takes / f"take_{t}"), ontology).sequence

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pbd_bt.constraints import (C1Active, C2Passive, C3ActiveAffords, C4PassiveAffords, C5Near, C6Far,
+from pbd_bt.recognise.constraints import (C1Active, C2Passive, C3ActiveAffords, C4PassiveAffords, C5Near, C6Far,
                                 C7NearLong, C8FarLong, C9MovesWithHand, C10Rotated, C11OnTable, C12Above,
                                 FrameData, close_gaps, fill_short_nan_gaps, min_run, runs)
-from pbd_bt.demo import Demonstration, HandTrack, ObjectTrack
-from pbd_bt.params import Params
-from pbd_bt.reference import all_frame_constraints, all_frame_constraints_loop, c5_loop
-from pbd_bt.scene import ObjectInfo, SceneAnalysis
-from pbd_bt.synthetic import Script, make_demo
+from pbd_bt.observe.demonstration import Demonstration, HandTrack, ObjectTrack
+from pbd_bt.recognise.params import Params
+from pbd_bt.recognise.reference import all_frame_constraints, all_frame_constraints_loop, c5_loop
+from pbd_bt.recognise.scene_analysis import ObjectInfo, SceneAnalysis
+from pbd_bt.synth.streams import Script, make_demo
 
 
 def scene_for(demo, infos, table=None, scale=100.0):
@@ -133,7 +133,7 @@ def test_c10_hand_turned_over_an_upside_down_object():
 
 
 def test_scene_2d_table_band_and_scale_without_a_detected_table(ontology):
-    from pbd_bt.scene import analyse_scene
+    from pbd_bt.recognise.scene_analysis import analyse_scene
     n = 20
     cup = np.tile([100.0, 300, 140, 360], (n, 1))
     held = np.tile([400.0, 100, 440, 160], (n, 1))        # first seen in the hand, up in the air
@@ -188,7 +188,7 @@ def test_c12_above():
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("distance", ["box", "centroid"])
 def test_vectorised_equals_reference_loop(dim, distance, ontology):
-    from pbd_bt.scene import analyse_scene
+    from pbd_bt.recognise.scene_analysis import analyse_scene
     demo, _ = make_demo(Script(dim=dim, noise=0.02, drop_rate=0.05, seed=3))
     params = Params(distance=distance)
     fd = FrameData.build(demo, analyse_scene(demo, ontology, params), params)

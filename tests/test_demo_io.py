@@ -8,11 +8,11 @@ import shutil
 import numpy as np
 import pytest
 
-from pbd_bt.demo import Demonstration, load_demo
+from pbd_bt.observe.demonstration import Demonstration, load_demo
 from pbd_bt.errors import InputError
 from pbd_bt.observe.kit import detect_up_axis, load_kit
 from pbd_bt.observe.load import detect_format, load_input
-from pbd_bt.synthetic import Script, make_demo
+from pbd_bt.synth.streams import Script, make_demo
 
 
 def test_demo_json_round_trip(tmp_path):

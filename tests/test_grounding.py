@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from pbd_bt.errors import InputError
-from pbd_bt.grounding import Binding, GroundingError, ground, load_scene_objects, parse_overrides
-from pbd_bt.ontology import Ontology
+from pbd_bt.tree.grounding import Binding, GroundingError, ground, load_scene_objects, parse_overrides
+from pbd_bt.knowledge.ontology import Ontology
 
 ROOT = Path(__file__).resolve().parent.parent
 SIM_SCENES = sorted((ROOT / "sim_scenes").glob("*.yaml"))

@@ -1,4 +1,4 @@
-"""The knowledge layer: kitchen.owl, class_map.yaml and pbd_bt.ontology.
+"""The knowledge layer: kitchen.owl, class_map.yaml and pbd_bt.knowledge.ontology.
 
 These tests run the real HermiT reasoner (Java). Each variant ontology is a copy in tmp_path, so
 it gets its own reasoning run instead of a cache hit.
@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pbd_bt.errors import InputError
-from pbd_bt.ontology import (DEFAULT_CLASS_MAP, DEFAULT_ONTOLOGY, Ontology, OntologyError, Substitute,
+from pbd_bt.knowledge.ontology import (DEFAULT_CLASS_MAP, DEFAULT_ONTOLOGY, Ontology, OntologyError, Substitute,
                              owlapi_subsumptions)
 
 NS = "http://www.semanticweb.org/pbd-bt/ontologies/kitchen#"
@@ -108,7 +108,7 @@ def test_owl_api_reads_the_file_as_protege_would(tmp_path):
 
 
 def test_import_stays_light():
-    code = "import sys, pbd_bt, pbd_bt.ontology; assert 'owlready2' not in sys.modules, 'owlready2 imported'"
+    code = "import sys, pbd_bt, pbd_bt.knowledge.ontology; assert 'owlready2' not in sys.modules, 'owlready2 imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from pbd_bt.demo import load_demo
+from pbd_bt.observe.demonstration import load_demo
 from pbd_bt.errors import InputError
 from pbd_bt.observe.openpose import is_openpose_dir, load_openpose
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO, SHARED, require_shared
-from pbd_bt.demo import load_demo
+from pbd_bt.observe.demonstration import load_demo
 from pbd_bt.errors import InputError
 
 import cv2  # a required dependency of the test suite: missing is a failure, not a skip

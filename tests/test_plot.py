@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from pbd_bt.errors import InputError
-from pbd_bt.plot import overlay, timeline
-from pbd_bt.recognise import recognise
-from pbd_bt.synthetic import Script, make_demo
+from pbd_bt.recognise.plot import overlay, timeline
+from pbd_bt.recognise.recogniser import recognise
+from pbd_bt.synth.streams import Script, make_demo
 
 
 def test_timeline_png(tmp_path, ontology):

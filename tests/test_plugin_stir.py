@@ -1,5 +1,5 @@
 """The extension path end to end: examples/stir_skill, a separate package, installed by the test,
-adds a skill (pbd_bt.skills entry point) and an action definition (pbd_bt.actions entry point);
+adds a skill (pbd_bt.skills entry point) and an action definition (pbd_bt.recognise.action_defs entry point);
 a stir in a real demonstration becomes a stir leaf in the compiled tree, pbd-bt unedited."""
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ def test_plugin_skill_is_listed(plugin_path):
 
 
 def test_plugin_action_definition_is_loaded(plugin_path):
-    code = ("from pbd_bt.recognise import load_action_defs; "
+    code = ("from pbd_bt.recognise.recogniser import load_action_defs; "
             "print(sorted(d.name for d in load_action_defs()))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env=dict(os.environ, PYTHONPATH=str(plugin_path)))

@@ -24,10 +24,10 @@ def clip_result(ontology):
         if name not in cache:
             video = require_shared(CLIPS / f"{name}.mp4")
             require_shared(YOLOX)
-            from pbd_bt.evaluate import evaluate, load_truth, ontology_category, ontology_kin
+            from pbd_bt.recognise.evaluate import evaluate, load_truth, ontology_category, ontology_kin
             from pbd_bt.observe.perception_config import PerceptionConfig
             from pbd_bt.observe.video import observe_video
-            from pbd_bt.recognise import recognise
+            from pbd_bt.recognise.recogniser import recognise
             with contextlib.redirect_stderr(io.StringIO()):
                 demo = observe_video(video, PerceptionConfig(detector=str(YOLOX)), progress=False)
                 rec = recognise(demo, ontology)

@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from pbd_bt.actions import load_actions
-from pbd_bt.activities import parse_grammar
+from pbd_bt.recognise.action_defs import load_actions
+from pbd_bt.recognise.activities import parse_grammar
 from pbd_bt.errors import InputError
-from pbd_bt.evaluate import TruthAction, evaluate, load_kit_truth, match_actions
-from pbd_bt.params import PAPER_BASELINE, Params
-from pbd_bt.recognise import parse_action_defs, recognise
-from pbd_bt.synthetic import CONTACT_KINDS, Script, make_contact_demo, make_demo
+from pbd_bt.recognise.evaluate import TruthAction, evaluate, load_kit_truth, match_actions
+from pbd_bt.recognise.params import PAPER_BASELINE, Params
+from pbd_bt.recognise.recogniser import parse_action_defs, recognise
+from pbd_bt.synth.streams import CONTACT_KINDS, Script, make_contact_demo, make_demo
 
 
 def truth_of(gt):
@@ -117,7 +117,7 @@ def test_every_place_follows_a_pick_of_the_same_object_by_the_same_hand(ontology
 def test_a_one_frame_jump_of_the_box_is_no_lift(ontology):
     # a drag along the table with the box's underside jumping up on one frame (a blurred box) or
     # on two: not lifted; held for th_n/2 frames (3 at 30 fps): lifted
-    from pbd_bt.recognise import lift_height
+    from pbd_bt.recognise.recogniser import lift_height
     demo, _ = make_contact_demo("drag")
     fd = recognise(demo, ontology).frame_data
     base = lift_height(fd, "cup_1", 20, 100)
@@ -197,7 +197,7 @@ def test_kit_truth_parsing(tmp_path):
 
 
 def test_matching_is_one_to_one_and_needs_overlap(ontology):
-    from pbd_bt.actions import Action
+    from pbd_bt.recognise.action_defs import Action
     t = [TruthAction("pick", "left", "bottle_1", None, 10, 20)]
     p = [Action("pick", "left", "bottel_1", None, 15, 25, 1.0, ()), Action("pick", "left", "bottel_1", None, 18, 22, 1.0, ()),
          Action("pick", "left", "bottel_1", None, 30, 40, 1.0, ())]
@@ -209,7 +209,7 @@ def test_matching_is_one_to_one_and_needs_overlap(ontology):
 @pytest.mark.parametrize("shift", [0.3, -0.3])
 def test_two_pour_targets_with_equal_evidence_the_closest_wins_not_track_order(ontology, shift):
     # a second bowl overlapping the first: the cup is above both for the same frames (a tie)
-    from pbd_bt.demo import ObjectTrack
+    from pbd_bt.observe.demonstration import ObjectTrack
     demo, _ = make_demo(Script())
     b = demo.objects["bowl_1"]
     other = ObjectTrack("bowl_2", "bowl", b.box + np.array([1, 0, 1, 0]) * (b.box[0, 2] - b.box[0, 0]) * shift)
@@ -224,7 +224,7 @@ def test_pour_tie_goes_to_the_target_whose_opening_is_below_not_to_one_in_front(
     # 2D: a pot in front of the bowl (lower in the image, centred under the cup) is "above"-
     # compatible for the same frames as the bowl the cup is held over. The horizontal centroid
     # distance would pick the pot; the distance to the target's opening (top edge) picks the bowl
-    from pbd_bt.demo import ObjectTrack
+    from pbd_bt.observe.demonstration import ObjectTrack
     demo, gt = make_demo(Script())
     b = demo.objects["bowl_1"]
     pour = next(a for a in gt if a.action == "pour")
@@ -247,8 +247,8 @@ def test_pour_tie_goes_to_the_target_whose_opening_is_below_not_to_one_in_front(
 def test_descriptive_truth_names_match_through_a_one_to_one_object_mapping(ontology):
     # real clips are labelled "can", "mug": a COCO detector names both "cup". Each labelled
     # object stands for one recognised instance, within an ontology category
-    from pbd_bt.actions import Action
-    from pbd_bt.evaluate import ontology_category, ontology_kin
+    from pbd_bt.recognise.action_defs import Action
+    from pbd_bt.recognise.evaluate import ontology_category, ontology_kin
     kin, cat = ontology_kin(ontology), ontology_category(ontology)
     t = [TruthAction("pick", "right", "mug", None, 10, 20), TruthAction("pick", "right", "can", None, 50, 60)]
     p = [Action("pick", "right", "cup_1", None, 12, 22, 1.0, ()), Action("pick", "right", "cup_2", None, 52, 58, 1.0, ())]
@@ -266,7 +266,7 @@ def test_descriptive_truth_names_match_through_a_one_to_one_object_mapping(ontol
 
 def test_dev_set_f1_floor(kit_takes, kit_truth, ontology):
     """All ten dev takes, one parameter set: pick, place and pour each reach F1 >= 0.8."""
-    from pbd_bt.evaluate import load_truth
+    from pbd_bt.recognise.evaluate import load_truth
     from pbd_bt.observe.kit import load_kit
     pairs = []
     for t in range(10):
@@ -311,6 +311,6 @@ def test_cli_bad_input_exit_code_and_no_output(tmp_path):
 
 
 def test_import_does_not_pull_heavy_modules():
-    code = "import sys, pbd_bt, pbd_bt.recognise, pbd_bt.cli; print(sorted(m for m in ('sapien', 'mani_skill', 'owlready2', 'torch', 'cv2', 'mediapipe') if m in sys.modules))"
+    code = "import sys, pbd_bt, pbd_bt.recognise.recogniser, pbd_bt.cli; print(sorted(m for m in ('sapien', 'mani_skill', 'owlready2', 'torch', 'cv2', 'mediapipe') if m in sys.modules))"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.stdout.strip() == "[]", r.stdout + r.stderr

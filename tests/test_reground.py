@@ -1,4 +1,4 @@
-"""Re-grounding a tree file in a scene that lacks objects it names (pbd_bt.reground)."""
+"""Re-grounding a tree file in a scene that lacks objects it names (pbd_bt.tree.reground)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from pbd_bt.grounding import GroundingError, load_scene_objects
-from pbd_bt.ontology import Ontology
-from pbd_bt.reground import object_requirements, reground_tree
-from pbd_bt.trees import dumps_tree, iter_nodes, load_tree, loads_tree, validate_tree, SkillNode
+from pbd_bt.tree.grounding import GroundingError, load_scene_objects
+from pbd_bt.knowledge.ontology import Ontology
+from pbd_bt.tree.reground import object_requirements, reground_tree
+from pbd_bt.tree.spec import dumps_tree, iter_nodes, load_tree, loads_tree, validate_tree, SkillNode
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "sim_scenes" / "plant_watering.yaml"
@@ -23,7 +23,7 @@ def onto() -> Ontology:
 
 @pytest.fixture(scope="module")
 def registry():
-    from pbd_bt_skills.registry import default_registry
+    from pbd_bt.skill.registry import default_registry
     return default_registry()
 
 

@@ -1,4 +1,4 @@
-"""Rendered demonstrations (pbd_bt.sim.render_demo, pbd_bt.sim.demonstrator): script validation,
+"""Rendered demonstrations (pbd_bt.synth.render, pbd_bt.synth.demonstrator): script validation,
 planning, a short render, the colour config, and the bundled default demonstration."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import pytest
 
 from pbd_bt.errors import ValidationError
 from pbd_bt.resources import data_dir, package_data
-from pbd_bt.sim.demonstrator import (Viewpoint, check_script, load_script, make_plan, parse_script)
-from pbd_bt.sim.scene_spec import load_scene
+from pbd_bt.synth.demonstrator import (Viewpoint, check_script, load_script, make_plan, parse_script)
+from pbd_bt.execute.sim.scene_spec import load_scene
 
 DEMOS = package_data("demos")
 PLANT = data_dir("sim_scenes") / "plant_watering.yaml"
@@ -69,7 +69,7 @@ def test_bundled_scripts_are_valid_and_plan(script, scene):
     spec = load_scene(scene)
     s = check_script(load_script(DEMOS / script), spec)
     assert all(st.hand in ("left", "right") for st in s.steps if st.action != "wait")
-    from pbd_bt.sim.geometry import Pose, yaw_quat
+    from pbd_bt.execute.sim.geometry import Pose, yaw_quat
     poses = {n: Pose.from_pq([p.x, p.y, 0.002], yaw_quat(p.yaw)) for n, p in spec.sample_poses(3).items()}
     cam = spec.camera
     view = Viewpoint(cam.eye, cam.target, cam.fov_deg, cam.width, cam.height)
@@ -85,7 +85,7 @@ def test_bundled_scripts_are_valid_and_plan(script, scene):
     assert att == det
     # hands start and end at rest, hidden behind the far edge of the table (this camera looks
     # down on the table), and every hand that acts comes into the picture
-    from pbd_bt.sim.demonstrator import hidden_by_table
+    from pbd_bt.synth.demonstrator import hidden_by_table
     for h, path in plan.hands.items():
         assert np.allclose(path.pose(0.0).p, path.rest.p) and np.allclose(path.pose(plan.duration).p, path.rest.p)
         assert hidden_by_table(view, spec, np.asarray(path.rest.p)[None])
@@ -109,7 +109,7 @@ def test_bundled_scripts_are_valid_and_plan(script, scene):
 
 
 def test_colour_range_derivation_separates_colliding_colours():
-    from pbd_bt.sim.render_demo import derive_ranges
+    from pbd_bt.synth.render import derive_ranges
     rng = np.random.default_rng(0)
 
     def blob(h, s, v, n=2000, sd=(1.5, 6, 10)):
@@ -139,7 +139,7 @@ def test_colour_range_derivation_separates_colliding_colours():
 def can_render():
     try:
         import sapien  # noqa: F401
-        from pbd_bt.sim.vulkan import find_icd
+        from pbd_bt.execute.sim.vulkan import find_icd
     except ImportError as exc:  # pragma: no cover - sim extra missing
         icd, why = None, f"sapien not installed ({exc})"
     else:
@@ -160,9 +160,9 @@ steps:
 
 def test_short_render_writes_video_truth_and_colour_config(tmp_path, can_render):
     import cv2
-    from pbd_bt.actions import actions_from_json
+    from pbd_bt.recognise.action_defs import actions_from_json
     from pbd_bt.observe.backends.colour import ColourDetector
-    from pbd_bt.sim.render_demo import RenderOptions, render_demo
+    from pbd_bt.synth.render import RenderOptions, render_demo
     script = tmp_path / "short.script.yaml"
     script.write_text(SHORT_SCRIPT)
     out = tmp_path / "clip.mp4"
@@ -210,7 +210,7 @@ def test_short_render_writes_video_truth_and_colour_config(tmp_path, can_render)
 
 
 def test_failed_render_leaves_nothing(tmp_path, can_render, monkeypatch):
-    import pbd_bt.sim.render_demo as rd
+    import pbd_bt.synth.render as rd
     script = tmp_path / "s.yaml"
     script.write_text(SHORT_SCRIPT)
 
@@ -232,7 +232,7 @@ def _bundled():
 
 def test_bundled_demo_files_are_consistent():
     import cv2
-    from pbd_bt.actions import load_actions
+    from pbd_bt.recognise.action_defs import load_actions
     from pbd_bt.observe.backends.colour import load_colour_config
     video, truth_p, colour_p = _bundled()
     for p in (video, truth_p, colour_p, DEMOS / "watering_plant.script.yaml", DEMOS / "prepare_meal.script.yaml"):
@@ -261,9 +261,9 @@ def test_bundled_demo_files_are_consistent():
 
 @pytest.mark.slow
 def test_bundled_demo_is_recognised_as_its_truth():
-    from pbd_bt.ontology import Ontology
-    from pbd_bt.recognise import recognise
-    from pbd_bt.sim.render_demo import compare_sequences, observe_rendered
+    from pbd_bt.knowledge.ontology import Ontology
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.render import compare_sequences, observe_rendered
     video, truth_p, colour_p = _bundled()
     demo = observe_rendered(video, colour_p)
     assert set(demo.hands) >= {"right"}
@@ -278,10 +278,10 @@ def test_bundled_demo_is_recognised_as_its_truth():
 def test_evaluate_rendered_compiles_and_runs_the_recognised_sequence(tmp_path):
     # the simulation step of evaluate-rendered: the recognised sequence of the bundled rendered
     # demonstration, compiled for its scene and executed by the Panda
-    from pbd_bt.ontology import Ontology
-    from pbd_bt.recognise import recognise
-    from pbd_bt.sim.render_demo import _compile_and_run, observe_rendered
-    from pbd_bt.trees import load_tree
+    from pbd_bt.knowledge.ontology import Ontology
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.render import _compile_and_run, observe_rendered
+    from pbd_bt.tree.spec import load_tree
     video, _, colour_p = _bundled()
     onto = Ontology.load()
     rec = recognise(observe_rendered(video, colour_p), onto)

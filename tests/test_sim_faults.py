@@ -6,17 +6,17 @@ from pathlib import Path
 
 import pytest
 
-from pbd_bt.sim.runner import run_tree_in_sim
+from pbd_bt.execute.sim.runner import run_tree_in_sim
 
 REPO = Path(__file__).resolve().parent.parent
 SCENE = REPO / "sim_scenes" / "plant_watering.yaml"
 
 
 def _compiled_watering_tree():
-    from pbd_bt.compile import compile_actions
-    from pbd_bt.grounding import load_scene_objects
-    from pbd_bt.recognise import recognise
-    from pbd_bt.synthetic import Script, make_demo
+    from pbd_bt.tree.compile import compile_actions
+    from pbd_bt.tree.grounding import load_scene_objects
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
     demo, _ = make_demo(Script(active_label="watering can", target_label="plant"))
     return compile_actions(recognise(demo).sequence, scene_objects=load_scene_objects(SCENE), name="w").spec
 
@@ -61,7 +61,7 @@ def _lay_down(w, name, yaw_deg, axis):
 
     import sapien
 
-    from pbd_bt.sim.geometry import quat_from_axis_angle, quat_mul, yaw_quat
+    from pbd_bt.execute.sim.geometry import quat_from_axis_angle, quat_mul, yaw_quat
     q = quat_mul(yaw_quat(math.radians(yaw_deg)), quat_from_axis_angle(axis, math.pi / 2))
     w.env.objects[name].entity.set_pose(sapien.Pose([0.05, 0.10, 0.10], list(q)))
     for _ in range(200):
@@ -76,8 +76,8 @@ def _lay_down(w, name, yaw_deg, axis):
 def test_grasp_a_can_lying_on_its_side_from_its_actual_pose(yaw_deg, axis, kind):
     import math
 
-    from pbd_bt.sim.world import SimWorld, _tilt
-    from pbd_bt.world import JobStatus
+    from pbd_bt.execute.sim.world import SimWorld, _tilt
+    from pbd_bt.execute.world import JobStatus
     w = SimWorld(SCENE, 0)
     _lay_down(w, "watering_can", yaw_deg, axis)
     assert math.degrees(_tilt(w.env.object_pose("watering_can").q)) > 80
@@ -95,8 +95,8 @@ def test_grasp_a_can_lying_on_its_side_from_its_actual_pose(yaw_deg, axis, kind)
 def test_upright_objects_keep_their_grasp_candidates():
     import numpy as np
 
-    from pbd_bt.sim.geometry import Pose, make_geometry, yaw_quat
-    from pbd_bt.sim.world import _upright_grasp_candidates, grasp_candidates
+    from pbd_bt.execute.sim.geometry import Pose, make_geometry, yaw_quat
+    from pbd_bt.execute.sim.world import _upright_grasp_candidates, grasp_candidates
     g = make_geometry("watering_can", {"radius": 0.05, "height": 0.15, "handle": 0.035})
     pose = Pose.from_pq([0.02, 0.17, 0.0], yaw_quat(0.3))
     base = np.array([-0.615, 0.0])
@@ -107,8 +107,8 @@ def test_upright_objects_keep_their_grasp_candidates():
 def test_grasp_of_an_object_off_the_table_fails_object_lost():
     import sapien
 
-    from pbd_bt.sim.world import SimWorld
-    from pbd_bt.world import FailureReason
+    from pbd_bt.execute.sim.world import SimWorld
+    from pbd_bt.execute.world import FailureReason
     w = SimWorld(SCENE, 0)
     w.env.objects["mug"].entity.set_pose(sapien.Pose([0.3, 0.75, -0.4], [1, 0, 0, 0]))  # on the floor
     res = w.start("grasp", {"object": "mug"}).poll()

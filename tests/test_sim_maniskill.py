@@ -24,7 +24,7 @@ def test_pbd_bt_import_does_not_register_maniskill():
     import subprocess
     import sys
 
-    code = "import pbd_bt, pbd_bt.sim, sys; print('mani_skill' in sys.modules, 'torch' in sys.modules)"
+    code = "import pbd_bt, pbd_bt.execute.sim, sys; print('mani_skill' in sys.modules, 'torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
 
@@ -32,8 +32,8 @@ def test_pbd_bt_import_does_not_register_maniskill():
 def test_scene_env_resets_seeded_and_steps():
     import gymnasium as gym
 
-    from pbd_bt.sim.maniskill_env import ENV_ID
-    from pbd_bt.sim.scene_spec import load_scene
+    from pbd_bt.execute.sim.maniskill_env import ENV_ID
+    from pbd_bt.execute.sim.scene_spec import load_scene
 
     spec = load_scene(SCENES / "plant_watering.yaml", known_classes=CLASSES)
     env = gym.make(ENV_ID, scene=str(SCENES / "plant_watering.yaml"), known_classes=CLASSES,
@@ -82,7 +82,7 @@ def test_scene_env_resets_seeded_and_steps():
 def test_scene_env_runs_without_a_render_device():
     import gymnasium as gym
 
-    from pbd_bt.sim.maniskill_env import ENV_ID
+    from pbd_bt.execute.sim.maniskill_env import ENV_ID
 
     env = gym.make(ENV_ID, scene="kit_cooking", known_classes=CLASSES, render_backend="none")
     try:
@@ -97,7 +97,7 @@ def test_scene_env_runs_without_a_render_device():
 def test_unknown_scene_is_a_clear_error():
     import gymnasium as gym
 
-    from pbd_bt.sim.maniskill_env import ENV_ID
+    from pbd_bt.execute.sim.maniskill_env import ENV_ID
 
     with pytest.raises(FileNotFoundError, match="no_such_scene"):
         gym.make(ENV_ID, scene="no_such_scene.yaml")

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from pbd_bt.errors import ValidationError
-from pbd_bt.sim.scene_spec import load_scene, parse_scene
+from pbd_bt.execute.sim.scene_spec import load_scene, parse_scene
 
 REPO = Path(__file__).resolve().parent.parent
 SCENES = sorted((REPO / "sim_scenes").glob("*.yaml"))
@@ -46,7 +46,7 @@ def test_the_paper_scenes_exist():
 
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
 def test_scene_file_validates_against_the_ontology(path):
-    spec = load_scene(path)  # ontology classes (pbd_bt.ontology)
+    spec = load_scene(path)  # ontology classes (pbd_bt.knowledge.ontology)
     assert spec.objects and spec.description
     for o in spec.objects:
         assert o.name in spec.init
@@ -63,8 +63,8 @@ def test_instance_names_the_trees_use():
 
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
 def test_scene_file_builds_and_particles_start_inside(path):
-    from pbd_bt.sim.env import SimEnv
-    from pbd_bt.sim.pouring import count_inside
+    from pbd_bt.execute.sim.env import SimEnv
+    from pbd_bt.execute.sim.pouring import count_inside
 
     spec = load_scene(path, known_classes=CLASSES + [o.cls for o in load_scene(path, check_classes=False).objects])
     env = SimEnv(spec, seed=0)

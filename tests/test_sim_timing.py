@@ -20,7 +20,7 @@ def _paths():
 
 @pytest.mark.parametrize("name", ["straight", "curved"])
 def test_timed_path_respects_urdf_velocity_and_stated_acceleration_limits(name):
-    from pbd_bt.sim.timing import DATASHEET_ACC_LIMITS, URDF_VEL_LIMITS, Limits, time_parametrize
+    from pbd_bt.execute.sim.timing import DATASHEET_ACC_LIMITS, URDF_VEL_LIMITS, Limits, time_parametrize
 
     path = _paths()[name]
     lim = Limits.panda()
@@ -41,7 +41,7 @@ def test_timed_path_respects_urdf_velocity_and_stated_acceleration_limits(name):
 
 @pytest.mark.parametrize("name", ["straight", "curved"])
 def test_faster_than_mplib_default_timing(name):
-    from pbd_bt.sim.timing import mplib_default_timing, time_parametrize
+    from pbd_bt.execute.sim.timing import mplib_default_timing, time_parametrize
 
     path = _paths()[name]
     ours = time_parametrize(path).duration
@@ -50,7 +50,7 @@ def test_faster_than_mplib_default_timing(name):
 
 
 def test_stretch_slows_down_uniformly():
-    from pbd_bt.sim.timing import time_parametrize
+    from pbd_bt.execute.sim.timing import time_parametrize
 
     path = _paths()["straight"]
     fast = time_parametrize(path)
@@ -62,7 +62,7 @@ def test_stretch_slows_down_uniformly():
 
 def test_no_grid_artefact_on_a_known_bad_path():
     """A 26-point carrying path for which one TOPP-RA grid gave 102 s instead of ~0.7 s."""
-    from pbd_bt.sim.timing import time_parametrize
+    from pbd_bt.execute.sim.timing import time_parametrize
 
     a = np.array([2.302, -1.35, -2.017, -2.213, 2.897, 1.859, -0.276])
     b = np.array([2.097, -1.142, -1.974, -2.834, 2.322, 2.316, -0.03])
@@ -72,7 +72,7 @@ def test_no_grid_artefact_on_a_known_bad_path():
 
 
 def test_zero_length_path():
-    from pbd_bt.sim.timing import time_parametrize
+    from pbd_bt.execute.sim.timing import time_parametrize
 
     q = np.zeros((3, 7))
     tp = time_parametrize(q)

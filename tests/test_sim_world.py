@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pbd_bt.world import FailureReason, JobStatus
+from pbd_bt.execute.world import FailureReason, JobStatus
 
 
 REPO = Path(__file__).resolve().parent.parent
@@ -21,7 +21,7 @@ CLASSES = ["Plant", "WateringCan", "Mug", "Cup", "BlueCup", "YellowCup", "Bowl",
 
 
 def world(scene: str, seed: int = 0, **kw):
-    from pbd_bt.sim.world import SimWorld
+    from pbd_bt.execute.sim.world import SimWorld
     return SimWorld(SCENES / scene, seed, known_classes=CLASSES, **kw)
 
 
@@ -84,7 +84,7 @@ def test_preconditions_and_missing_objects(watering):
 
 
 def test_out_of_reach_fails_with_no_ik(tmp_path):
-    from pbd_bt.sim.world import SimWorld
+    from pbd_bt.execute.sim.world import SimWorld
 
     scene = tmp_path / "far.yaml"
     scene.write_text(textwrap.dedent("""\
@@ -169,9 +169,9 @@ def test_pour_poses_of_a_tall_bottle_clear_the_table_and_the_bowl():
 
     import numpy as np
 
-    from pbd_bt.sim.geometry import Pose, make_geometry
-    from pbd_bt.sim.pouring import WALL_CLEARANCE, drain_tilt, hull_points, pour_poses
-    from pbd_bt.sim.world import gripper_points
+    from pbd_bt.execute.sim.geometry import Pose, make_geometry
+    from pbd_bt.execute.sim.pouring import WALL_CLEARANCE, drain_tilt, hull_points, pour_poses
+    from pbd_bt.execute.sim.world import gripper_points
 
     bottle = make_geometry("bottle", {"radius": 0.034, "height": 0.20, "neck_radius": 0.024, "neck": 0.035})
     bowl = make_geometry("bowl", {"radius": 0.085, "height": 0.065})
@@ -196,7 +196,7 @@ def test_pour_poses_of_a_tall_bottle_clear_the_table_and_the_bowl():
 def test_kit_take_0_tree_runs_in_the_kit_scene(tmp_path):
     """The tree compiled from the real KIT dev take 0 (whisk, bottle, bowl) in the matching scene:
     every step succeeds and the bottle's milk ends in the bowl."""
-    from pbd_bt.sim.runner import run_tree_file
+    from pbd_bt.execute.sim.runner import run_tree_file
 
     rep = run_tree_file(REPO / "trees" / "kit_cooking_take_0.yaml", SCENES / "kit_cooking.yaml", seed=0,
                         report_path=tmp_path / "k.json")
@@ -214,7 +214,7 @@ def test_kit_take_0_tree_runs_in_the_kit_scene(tmp_path):
 
 
 def _hand_built_tree(world):
-    """A py_trees tree of minimal leaves that call world.start / job.poll (no pbd_bt.trees)."""
+    """A py_trees tree of minimal leaves that call world.start / job.poll (no pbd_bt.tree.spec)."""
     import py_trees
 
     class SimLeaf(py_trees.behaviour.Behaviour):
@@ -249,7 +249,7 @@ def _hand_built_tree(world):
 
 
 def test_run_tree_in_sim_is_deterministic_and_reports(tmp_path):
-    from pbd_bt.sim.runner import run_tree_in_sim
+    from pbd_bt.execute.sim.runner import run_tree_in_sim
 
     scene = SCENES / "plant_watering.yaml"
     a = run_tree_in_sim(_hand_built_tree, scene, seed=3)
@@ -268,7 +268,7 @@ def test_run_tree_in_sim_is_deterministic_and_reports(tmp_path):
 
 
 def test_paper_tree_file_runs_in_its_scene(tmp_path):
-    from pbd_bt.sim.runner import run_tree_file
+    from pbd_bt.execute.sim.runner import run_tree_file
 
     rep = run_tree_file(REPO / "trees" / "watering_plant.yaml", SCENES / "plant_watering.yaml", seed=0,
                         report_path=tmp_path / "w.json")
@@ -278,12 +278,12 @@ def test_paper_tree_file_runs_in_its_scene(tmp_path):
 
 
 def test_video_is_rendered_when_vulkan_is_available(tmp_path):
-    from pbd_bt.sim.vulkan import find_icd
+    from pbd_bt.execute.sim.vulkan import find_icd
 
     # the set-up installs a Vulkan driver SAPIEN accepts: its absence is a failure
     assert find_icd() is not None or os.environ.get("VK_ICD_FILENAMES"), \
         "no Vulkan driver (run scripts/setup_vulkan.sh)"
-    from pbd_bt.sim.world import SimWorld
+    from pbd_bt.execute.sim.world import SimWorld
 
     out = tmp_path / "v.mp4"
     w = SimWorld(SCENES / "plant_watering.yaml", 0, video=out, video_fps=10, known_classes=CLASSES)
@@ -298,7 +298,7 @@ def test_video_is_rendered_when_vulkan_is_available(tmp_path):
 
 
 def test_wilson_interval():
-    from pbd_bt.sim.runner import wilson_interval
+    from pbd_bt.execute.sim.runner import wilson_interval
 
     lo, hi = wilson_interval(48, 50)
     assert 0.85 < lo < 0.9 and 0.98 < hi <= 1.0

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from pbd_bt.errors import InputError
-from pbd_bt.suite import discover, frame_labels, macro_f1, run_suite, write_report
-from pbd_bt.synthetic import Script, make_demo
+from pbd_bt.recognise.suite import discover, frame_labels, macro_f1, run_suite, write_report
+from pbd_bt.synth.streams import Script, make_demo
 
 
 def _synthetic_set(tmp_path, n=3):
@@ -32,7 +32,7 @@ def test_macro_f1_hand_computed():
 
 
 def test_frame_labels_map_actions_to_kit_names():
-    from pbd_bt.actions import Action
+    from pbd_bt.recognise.action_defs import Action
     lab = frame_labels([Action("pick", "right", "c", None, 1, 2, 1, ())], 4, ["right", "left"])
     assert list(lab["right"]) == ["other", "lift", "lift", "other"] and set(lab["left"]) == {"other"}
 
@@ -69,7 +69,7 @@ def test_suite_on_kit_dev_set(shared_dir, tmp_path):
 
 
 def test_protocol_shows_where_the_paper_rules_break():
-    from pbd_bt.protocol import run_protocol
+    from pbd_bt.synth.protocol import run_protocol
     res = run_protocol(quick=True)
     assert len(res["experiments"]) == 16
     large = [e for e in res["experiments"] if e["condition"] == "large-object"]

@@ -18,10 +18,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from pbd_bt.btxml import from_xml, to_xml
+from pbd_bt.tree.btxml import from_xml, to_xml
 from pbd_bt.errors import ValidationError
 from pbd_bt.resources import data_dir
-from pbd_bt.trees import (KINDS, Inverter, Parallel, Provenance, Retry, Selector, Sequence,
+from pbd_bt.tree.spec import (KINDS, Inverter, Parallel, Provenance, Retry, Selector, Sequence,
                           SkillNode, Substitution, SubtreeRef, Timeout, TreeSpec, dumps_tree,
                           loads_tree, normalise_tree)
 

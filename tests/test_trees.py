@@ -15,9 +15,9 @@ import pytest
 
 from pbd_bt.cli import main
 from pbd_bt.errors import ValidationError
-from pbd_bt.mock import MockWorld, run_mock, run_tree
+from pbd_bt.execute.mock import MockWorld, run_mock, run_tree
 from pbd_bt.resources import data_dir
-from pbd_bt.trees import (Inverter, Parallel, Provenance, Retry, Selector, Sequence,
+from pbd_bt.tree.spec import (Inverter, Parallel, Provenance, Retry, Selector, Sequence,
                           SkillNode, Substitution, SubtreeRef, TickTimeout, Timeout, TreeSpec,
                           TreeValidationError, build_root, build_tree, count_nodes, dumps_tree,
                           load_tree, loads_tree, normalise_tree, skills_used, validate_tree)
@@ -529,7 +529,7 @@ def test_validate_does_not_import_the_simulator():
 def test_the_schema_example_in_the_module_docstring_is_valid():
     import re
 
-    import pbd_bt.trees as trees
+    import pbd_bt.tree.spec as trees
 
     block = trees.__doc__.split("::\n\n", 1)[1].split("\nNode kinds")[0]
     text = "\n".join(re.sub(r"\s+<-.*$", "", line)

@@ -7,8 +7,8 @@ import sys
 
 
 def cmd_bench(args) -> int:
-    from ..bench import STAGES, machine_info, run_stage
-    from ..fileio import write_json_atomic
+    from pbd_bt.bench import STAGES, machine_info, run_stage
+    from pbd_bt.fileio import write_json_atomic
     stages = args.stages or list(STAGES)
     out = {"machine": machine_info(), "quick": bool(args.quick), "stages": {}}
     failed = []
@@ -59,8 +59,8 @@ def _flat(d: dict, prefix: str = ""):
 
 
 def update_readme(path: str, out: dict) -> None:
-    from ..errors import InputError
-    from ..fileio import write_text_atomic
+    from pbd_bt.errors import InputError
+    from pbd_bt.fileio import write_text_atomic
     text = open(path, encoding="utf-8").read()
     if START not in text or END not in text:
         raise InputError(f"no {START} ... {END} markers", path=path)
@@ -70,7 +70,7 @@ def update_readme(path: str, out: dict) -> None:
 
 
 def register(sub) -> None:
-    from ..bench import STAGES
+    from pbd_bt.bench import STAGES
     p = sub.add_parser("bench", help="speed figures per stage (medians, ratios against a same-process baseline)")
     p.add_argument("stages", nargs="*", choices=list(STAGES) + [[]], metavar="STAGE",
                    help=f"stages to run ({', '.join(STAGES)}; default all)")

@@ -6,42 +6,42 @@ from pathlib import Path
 
 
 def cmd_compile(args) -> int:
-    from ..actions import actions_file_or_none
-    from ..compile import compile_actions
+    from pbd_bt.recognise.action_defs import actions_file_or_none
+    from pbd_bt.tree.compile import compile_actions
     src = Path(args.input)
     seq = actions_file_or_none(src)
-    from ..ontology import Ontology
+    from pbd_bt.knowledge.ontology import Ontology
     onto = Ontology.load()
     if seq is None:  # a demonstration: recognise it first
         import dataclasses
 
-        from ..observe.load import load_input
-        from ..params import Params
-        from ..recognise import recognise
+        from pbd_bt.observe.load import load_input
+        from pbd_bt.recognise.params import Params
+        from pbd_bt.recognise.recogniser import recognise
         demo = load_input(src, args.format)
         seq = dataclasses.replace(recognise(demo, onto, Params.load(args.params),
                                             action_files=args.actions or ()).sequence, source=str(src))
     scene_objects = None
     scene_name = None
     if args.scene:
-        from ..grounding import load_scene_objects
+        from pbd_bt.tree.grounding import load_scene_objects
         scene_objects = load_scene_objects(args.scene)
         scene_name = Path(args.scene).stem
     overrides = {}
     if args.substitute:
-        from ..grounding import parse_overrides
+        from pbd_bt.tree.grounding import parse_overrides
         overrides = parse_overrides(args.substitute)
     name = args.name or Path(src).name.split(".")[0]
     res = compile_actions(seq, scene_objects=scene_objects, ontology=onto, overrides=overrides, name=name,
                           retries=args.retries, scene=scene_name, recovery=not args.no_recovery)
-    from ..trees import count_nodes, dumps_tree
+    from pbd_bt.tree.spec import count_nodes, dumps_tree
     text = dumps_tree(res.spec)
     out = args.output or f"{res.spec.name}.tree.yaml"
     xml_text = None
     if args.xml:
-        from ..btxml import to_xml
+        from pbd_bt.tree.btxml import to_xml
         xml_text = to_xml(res.spec)
-    from ..fileio import write_text_atomic
+    from pbd_bt.fileio import write_text_atomic
     write_text_atomic(out, text)
     if xml_text is not None:
         write_text_atomic(args.xml, xml_text)

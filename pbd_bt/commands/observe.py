@@ -22,21 +22,21 @@ def _default_output(inp: Path) -> Path:
 
 
 def cmd_observe(args) -> int:
-    from ..errors import InputError
+    from pbd_bt.errors import InputError
     inp = Path(args.input)
     if not inp.exists():
         raise InputError("input not found", path=str(inp),
                          expected="a video, an image folder, an OpenPose JSON folder or a KIT take folder")
     out = Path(args.output) if args.output else _default_output(inp)
-    from ..observe.openpose import is_openpose_dir
+    from pbd_bt.observe.openpose import is_openpose_dir
     if inp.is_dir() and is_openpose_dir(inp):
-        from ..observe.openpose import load_openpose
-        from ..observe.tracker import TrackerConfig
+        from pbd_bt.observe.openpose import load_openpose
+        from pbd_bt.observe.tracker import TrackerConfig
         demo = load_openpose(inp, detections=args.detections, classes=args.classes, fps=args.fps,
                              tracker=TrackerConfig(score_threshold=args.conf if args.conf is not None else 0.3),
                              image_size=tuple(args.image_size) if args.image_size else None)
     elif inp.is_dir() and _is_kit(inp):
-        from ..observe.kit import load_kit
+        from pbd_bt.observe.kit import load_kit
         demo = load_kit(inp, fps=args.fps, project=args.project)
     else:
         if args.detections:
@@ -53,16 +53,16 @@ def cmd_observe(args) -> int:
 
 
 def _is_kit(p: Path) -> bool:
-    from ..observe.kit import is_kit_dir
+    from pbd_bt.observe.kit import is_kit_dir
     return is_kit_dir(p)
 
 
 def _observe_video(inp: Path, args):
-    from ..observe.backends import require
+    from pbd_bt.observe.backends import require
     for mod in ("cv2", "numpy"):
         require(mod)
-    from ..observe.perception_config import PerceptionConfig
-    from ..observe.video import observe_video
+    from pbd_bt.observe.perception_config import PerceptionConfig
+    from pbd_bt.observe.video import observe_video
     cfg = PerceptionConfig().with_(
         hands=args.hands, pose=args.pose, detector=args.detector, classes=args.classes, layout=args.detector_layout,
         conf=args.conf, detect_every=args.detect_every, hand_every=args.hand_every,
@@ -81,7 +81,7 @@ def _observe_video(inp: Path, args):
 
 
 def cmd_models(args) -> int:
-    from ..observe.backends import models
+    from pbd_bt.observe.backends import models
     if args.action == "list":
         for name, a in models.MODELS.items():
             p = models.cached_path(name)
@@ -142,5 +142,5 @@ def register(sub) -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from pbd_bt.cli import main
     sys.exit(main(["observe", *sys.argv[1:]]))

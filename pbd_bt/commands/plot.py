@@ -6,12 +6,12 @@ from pathlib import Path
 
 
 def cmd_plot(args) -> int:
-    from ..errors import InputError
-    from ..observe.load import load_input
-    from ..ontology import Ontology
-    from ..plot import overlay, timeline
-    from ..recognise import recognise
-    from ..actions import actions_file_or_none
+    from pbd_bt.errors import InputError
+    from pbd_bt.observe.load import load_input
+    from pbd_bt.knowledge.ontology import Ontology
+    from pbd_bt.recognise.plot import overlay, timeline
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.recognise.action_defs import actions_file_or_none
     src = Path(args.input)
     seq_given = actions_file_or_none(src)
     demo_path = src
@@ -24,7 +24,7 @@ def cmd_plot(args) -> int:
     rec = recognise(demo, Ontology.load(), action_files=args.actions or ())
     truth = None
     if args.truth:
-        from ..evaluate import load_truth
+        from pbd_bt.recognise.evaluate import load_truth
         truth = load_truth(args.truth, demo.fps)
     timeline(rec, args.output, truth)
     print(f"wrote {args.output}")

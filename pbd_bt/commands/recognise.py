@@ -22,7 +22,7 @@ def _input_args(p: argparse.ArgumentParser) -> None:
 
 
 def _load(args):
-    from ..observe.load import load_input
+    from pbd_bt.observe.load import load_input
     return load_input(args.path, args.format, fps=args.fps, units=args.units, up_axis=args.up_axis,
                       project_2d=args.project_2d, detections=args.detections, classes=args.classes)
 
@@ -35,9 +35,9 @@ def cmd_import(args) -> int:
 
 
 def cmd_recognise(args) -> int:
-    from ..ontology import Ontology
-    from ..params import PAPER_BASELINE, Params
-    from ..recognise import recognise
+    from pbd_bt.knowledge.ontology import Ontology
+    from pbd_bt.recognise.params import PAPER_BASELINE, Params
+    from pbd_bt.recognise.recogniser import recognise
     demo = _load(args)
     params = PAPER_BASELINE if args.paper else Params.load(args.params)
     onto = Ontology.load(args.ontology) if args.ontology else Ontology.load()
@@ -55,10 +55,10 @@ def cmd_recognise(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from ..actions import load_actions
-    from ..evaluate import evaluate, format_tables, load_truth
-    from ..fileio import write_json_atomic
-    from ..ontology import Ontology
+    from pbd_bt.recognise.action_defs import load_actions
+    from pbd_bt.recognise.evaluate import evaluate, format_tables, load_truth
+    from pbd_bt.fileio import write_json_atomic
+    from pbd_bt.knowledge.ontology import Ontology
     preds = [Path(p) for p in args.pred]
     truths = [Path(t) for t in args.truth]
     if len(truths) == 1 and truths[0].is_dir():
@@ -69,11 +69,11 @@ def cmd_evaluate(args) -> int:
             name = Path(seq.source).name or p.name.split(".")[0]
             cand = tdir / f"{name}.json"
             if not cand.exists():
-                from ..errors import InputError
+                from pbd_bt.errors import InputError
                 raise InputError(f"no ground truth {cand.name} for {p}", path=str(tdir))
             truths.append(cand)
     if len(truths) != len(preds):
-        from ..errors import InputError
+        from pbd_bt.errors import InputError
         raise InputError(f"{len(preds)} predictions but {len(truths)} ground-truth files",
                          expected="one --truth per prediction, or a folder")
     onto = Ontology.load()
@@ -81,7 +81,7 @@ def cmd_evaluate(args) -> int:
     for p, t in zip(preds, truths):
         seq = load_actions(p)
         pairs.append((seq, load_truth(t, seq.fps), p.name))
-    from ..evaluate import ontology_category, ontology_kin
+    from pbd_bt.recognise.evaluate import ontology_category, ontology_kin
     res = evaluate(pairs, onto.resolve, args.only, kin=ontology_kin(onto), category=ontology_category(onto))
     if args.json:
         data = res.to_json(onto.resolve)

@@ -1,7 +1,7 @@
 """``pbd-bt render-demo SCENE --script demo.yaml -o demo.mp4`` and
 ``pbd-bt evaluate-rendered --scenario watering_plant|prepare_meal --seeds N``.
 
-render-demo films a scripted, gloved demonstrator in a SAPIEN scene (:mod:`pbd_bt.sim.render_demo`)
+render-demo films a scripted, gloved demonstrator in a SAPIEN scene (:mod:`pbd_bt.synth.render`)
 and writes the video, its ground truth (``demo.truth.json``, ``pbd_bt.actions/1``) and a colour
 detector config derived from the rendered pixels (``demo.colour.yaml``), all atomically.
 
@@ -21,8 +21,8 @@ from pathlib import Path
 
 
 def _scene_path(arg: str) -> Path:
-    from ..errors import InputError
-    from ..resources import data_dir
+    from pbd_bt.errors import InputError
+    from pbd_bt.resources import data_dir
     p = Path(arg)
     if p.is_file():
         return p
@@ -34,8 +34,8 @@ def _scene_path(arg: str) -> Path:
 
 
 def _default_script(scene: Path) -> Path | None:
-    from ..resources import package_data
-    from ..sim.render_demo import SCENARIOS
+    from pbd_bt.resources import package_data
+    from pbd_bt.synth.render import SCENARIOS
     for name, (scene_file, script) in SCENARIOS.items():
         if scene.name == scene_file:
             return package_data("demos") / script
@@ -43,13 +43,13 @@ def _default_script(scene: Path) -> Path | None:
 
 
 def cmd_render_demo(args) -> int:
-    from ..errors import InputError
+    from pbd_bt.errors import InputError
     scene = _scene_path(args.scene)
     script = Path(args.script) if args.script else _default_script(scene)
     if script is None:
         raise InputError("no --script given and no bundled script for this scene", path=str(scene),
                          expected="--script DEMO.script.yaml")
-    from ..sim.render_demo import RenderOptions, render_demo
+    from pbd_bt.synth.render import RenderOptions, render_demo
     opt = RenderOptions(seed=args.seed, fps=args.fps, width=args.size[0], height=args.size[1],
                         randomise=not args.no_randomise, gt_demo=args.gt_demo, show_robot=args.show_robot,
                         max_frames=args.max_frames, crf=args.crf, progress=not args.no_progress)
@@ -68,7 +68,7 @@ def cmd_render_demo(args) -> int:
 
 
 def cmd_evaluate_rendered(args) -> int:
-    from ..sim.render_demo import evaluate_rendered
+    from pbd_bt.synth.render import evaluate_rendered
     first = args.first_seed
     seeds = list(range(first, first + args.seeds))
     out = Path(args.out)
@@ -84,7 +84,7 @@ def cmd_evaluate_rendered(args) -> int:
     for line in margin_summary(res):
         print("   " + line)
     report = Path(args.report) if args.report else out / f"{args.scenario}.evaluate.json"
-    from ..fileio import write_json_atomic
+    from pbd_bt.fileio import write_json_atomic
     write_json_atomic(report, res)
     print(f"   details: {report}")
     ok = res["fraction_equal"] >= args.min_fraction
@@ -151,5 +151,5 @@ def register(sub) -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from ..cli import main
+    from pbd_bt.cli import main
     sys.exit(main(["render-demo", *sys.argv[1:]]))

@@ -2,7 +2,7 @@
 seeds in the simulator, with a Wilson confidence interval.
 
 (``pbd-bt run TREE --scene SCENE`` lives in :mod:`pbd_bt.commands.trees` and calls
-:func:`pbd_bt.sim.runner.run_tree_file`.) Nothing here imports the simulator until the handler
+:func:`pbd_bt.execute.sim.runner.run_tree_file`.) Nothing here imports the simulator until the handler
 runs.
 """
 
@@ -45,9 +45,9 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
     if args.min_rate is not None and not 0.0 <= args.min_rate <= 1.0:
         raise InputError("--min-rate must be in [0, 1]")
     from pbd_bt.fileio import write_json_atomic
-    from pbd_bt.sim.runner import evaluate_seeds
-    from pbd_bt.sim.scene_spec import load_scene
-    from pbd_bt.trees import load_any
+    from pbd_bt.execute.sim.runner import evaluate_seeds
+    from pbd_bt.execute.sim.scene_spec import load_scene
+    from pbd_bt.tree.spec import load_any
 
     spec = load_any(args.tree)  # bad trees fail here, before any simulation
     scene = load_scene(args.scene)
@@ -62,7 +62,7 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
     if args.inject:
         hit = [r for r in ev.runs if (r.get("fault") or {}).get("injected")]
         rec = sum(1 for r in hit if r["success"])
-        from pbd_bt.sim.runner import wilson_interval
+        from pbd_bt.execute.sim.runner import wilson_interval
         lo, hi = wilson_interval(rec, len(hit))
         print(f"fault {args.inject}: injected in {len(hit)}/{len(ev.runs)} runs; recovered {rec}/{len(hit)}"
               f" ({(rec / len(hit) if hit else 0):.0%}, 95% Wilson CI {lo:.0%}-{hi:.0%})")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 
 def cmd_suite(args) -> int:
-    from ..params import Params
-    from ..suite import run_suite, write_report
+    from pbd_bt.recognise.params import Params
+    from pbd_bt.recognise.suite import run_suite, write_report
     res = run_suite(args.dataset, Params.load(args.params), args.actions or (), baseline=not args.no_baseline)
     for name, r in res["variants"].items():
         print(f"=== recogniser: {name}")
@@ -21,7 +21,7 @@ def cmd_suite(args) -> int:
 
 
 def cmd_protocol(args) -> int:
-    from ..protocol import run_protocol, write_protocol
+    from pbd_bt.synth.protocol import run_protocol, write_protocol
     res = run_protocol(quick=args.quick)
     paths = write_protocol(res, args.out)
     print(res["table"])

@@ -1,7 +1,7 @@
 """``pbd-bt validate / show / run / skills / convert``: tree files and the skill registry.
 
 Heavy imports stay inside the handlers; nothing here imports sapien or mani_skill (a run with
-``--scene`` is delegated to :func:`pbd_bt.sim.runner.run_tree_file`, imported only then).
+``--scene`` is delegated to :func:`pbd_bt.execute.sim.runner.run_tree_file`, imported only then).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def _problems(exc: Exception) -> list[str]:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from pbd_bt.errors import PbdBtError
-    from pbd_bt.trees import count_nodes, load_any, skills_used
+    from pbd_bt.tree.spec import count_nodes, load_any, skills_used
 
     failed = 0
     for path in args.trees:
@@ -92,7 +92,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def render_tree(spec: Any, registry: Any = None) -> str:
     """Unicode outline of a spec with subtrees expanded and leaf parameters shown."""
-    from pbd_bt.trees import (Inverter, Parallel, Retry, Selector, Sequence, SkillNode,
+    from pbd_bt.tree.spec import (Inverter, Parallel, Retry, Selector, Sequence, SkillNode,
                               SubtreeRef, Timeout, expanded_nodes)
 
     def label(node: Any, params: dict[str, Any]) -> str:
@@ -147,7 +147,7 @@ def _fmt(value: Any) -> str:
 
 def cmd_show(args: argparse.Namespace) -> int:
     from pbd_bt.errors import InputError
-    from pbd_bt.trees import build_root, count_nodes, load_any, skills_used
+    from pbd_bt.tree.spec import build_root, count_nodes, load_any, skills_used
 
     spec = load_any(args.tree)
     if args.py_trees or args.png or args.svg:
@@ -206,14 +206,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.mock:
         if args.fail or args.fail_rate:
             raise InputError("--fail and --fail-rate only apply to --mock runs")
-        if importlib.util.find_spec("pbd_bt.sim.runner") is None:
-            raise InputError("the simulation runner (pbd_bt.sim.runner) is not available; "
+        if importlib.util.find_spec("pbd_bt.execute.sim.runner") is None:
+            raise InputError("the simulation runner (pbd_bt.execute.sim.runner) is not available; "
                              "use --mock")
-        from pbd_bt.sim.runner import run_tree_file  # imports the simulator lazily
+        from pbd_bt.execute.sim.runner import run_tree_file  # imports the simulator lazily
 
         extra: dict = {} if args.max_ticks is None else {"max_ticks": args.max_ticks}
         if args.remove:
-            from pbd_bt.sim.scene_spec import load_scene
+            from pbd_bt.execute.sim.scene_spec import load_scene
             scene = load_scene(args.scene)
             for name in args.remove:
                 if name not in scene.init:
@@ -228,8 +228,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 0 if report.succeeded else 1
     if args.video or args.remove:
         raise InputError("--video and --remove need a simulation run (--scene)")
-    from pbd_bt.mock import run_mock
-    from pbd_bt.trees import load_any
+    from pbd_bt.execute.mock import run_mock
+    from pbd_bt.tree.spec import load_any
 
     if args.max_ticks is None:
         args.max_ticks = 1000
@@ -252,7 +252,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_skills(args: argparse.Namespace) -> int:
-    from pbd_bt_skills.manifest import render_manifest
+    from pbd_bt.skill.manifest import render_manifest
 
     sys.stdout.write(render_manifest(args.format))
     return 0
@@ -260,12 +260,12 @@ def cmd_skills(args: argparse.Namespace) -> int:
 
 def cmd_convert(args: argparse.Namespace) -> int:
     from pbd_bt.errors import InputError
-    from pbd_bt.trees import load_any, save_tree
+    from pbd_bt.tree.spec import load_any, save_tree
 
     spec = load_any(args.source)
     target = args.target.lower()
     if target.endswith(".xml"):
-        from pbd_bt.btxml import save_xml
+        from pbd_bt.tree.btxml import save_xml
 
         save_xml(spec, args.target)
     elif target.endswith((".yaml", ".yml")):

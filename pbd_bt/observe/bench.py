@@ -21,7 +21,7 @@ def _clip() -> tuple[list[np.ndarray], str]:
     root = Path(os.environ.get("PBD_BT_SHARED", Path(__file__).resolve().parents[3] / "shared"))
     clip = root / "data" / "real_videos" / "orion_breakfast.mp4"
     if clip.exists():
-        from .video import open_frames
+        from pbd_bt.observe.video import open_frames
         frames = [cv2.resize(f, (640, 480)) for f in open_frames(clip)]
         return frames, str(clip)
     rng = np.random.default_rng(0)
@@ -34,14 +34,14 @@ def _model() -> str | None:
     m = root / "models" / "yolox_nano_coco_416.onnx"
     if m.exists():
         return str(m)
-    from .backends.models import default_model_path
+    from pbd_bt.observe.backends.models import default_model_path
     p = default_model_path()
     return str(p) if p and Path(p).exists() else None
 
 
 def bench_observe(quick: bool = False) -> dict[str, Any]:
-    from .backends.mediapipe_backend import MediaPipeHands, MediaPipePose
-    from .backends.onnx_detector import OnnxDetector
+    from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands, MediaPipePose
+    from pbd_bt.observe.backends.onnx_detector import OnnxDetector
     frames, src = _clip()
     if quick:
         frames = frames[:40]
@@ -73,8 +73,8 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
 
         import cv2
 
-        from .perception_config import PerceptionConfig
-        from .video import observe_video
+        from pbd_bt.observe.perception_config import PerceptionConfig
+        from pbd_bt.observe.video import observe_video
         with tempfile.TemporaryDirectory() as d:
             for i, f in enumerate(frames):
                 cv2.imwrite(f"{d}/{i:05d}.png", f)

@@ -37,7 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from pbd_bt.errors import InputError
 
 #: The 80 COCO detection classes in the contiguous order (index 0..79) YOLO-family models use.
 COCO80: tuple[str, ...] = (

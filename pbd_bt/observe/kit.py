@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..demo import Demonstration, HandTrack, ObjectTrack
-from ..errors import InputError
+from pbd_bt.observe.demonstration import Demonstration, HandTrack, ObjectTrack
+from pbd_bt.errors import InputError
 
 FRAME_RE = re.compile(r"^frame_(\d+)\.json$")
 #: ZED intrinsics of the KIT Bimanual dev recordings (1920x1080), from the data set's README.

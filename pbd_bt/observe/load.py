@@ -6,8 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ..demo import Demonstration, load_demo
-from ..errors import InputError
+from pbd_bt.observe.demonstration import Demonstration, load_demo
+from pbd_bt.errors import InputError
 
 FORMATS = ("demo", "kit-bimacs", "openpose")
 VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
@@ -15,7 +15,7 @@ VIDEO_SUFFIXES = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
 
 def detect_format(path: Path) -> str:
     """Autodetect where unambiguous; otherwise an error that lists ``--format`` choices."""
-    from .kit import is_kit_dir
+    from pbd_bt.observe.kit import is_kit_dir
     if path.is_file():
         if path.suffix == ".json":
             return "demo"
@@ -46,9 +46,9 @@ def load_input(path: str | Path, fmt: str | None = None, *, fps: float | None = 
     if fmt == "demo":
         return load_demo(p)
     if fmt == "kit-bimacs":
-        from .kit import load_kit
+        from pbd_bt.observe.kit import load_kit
         return load_kit(p, fps=fps, units=units, up_axis=up_axis, project=project_2d)
     if fmt == "openpose":
-        from .openpose import load_openpose
+        from pbd_bt.observe.openpose import load_openpose
         return load_openpose(p, detections=detections, classes=classes, fps=fps)
     raise InputError(f"unknown format {fmt!r}", expected=f"one of {list(FORMATS)}")

@@ -35,10 +35,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..demo import Demonstration, ObjectTrack
-from ..errors import InputError
-from .detections import DetectionTable, load_detections
-from .tracker import (Detections, HandCandidate, HandSideConfig, IoUTracker, TrackerConfig,
+from pbd_bt.observe.demonstration import Demonstration, ObjectTrack
+from pbd_bt.errors import InputError
+from pbd_bt.observe.detections import DetectionTable, load_detections
+from pbd_bt.observe.tracker import (Detections, HandCandidate, HandSideConfig, IoUTracker, TrackerConfig,
                       assign_hand_sides, table_from_objects, tracks_from_ids, track_detections)
 
 KEYPOINTS_RE = re.compile(r"^(.*?)(\d+)_keypoints\.json$")

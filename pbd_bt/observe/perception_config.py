@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
-from .tracker import HandSideConfig, TrackerConfig
+from pbd_bt.observe.tracker import HandSideConfig, TrackerConfig
 
 POSE_MODES = ("fallback", "on", "off")
 CLASS_FILTERS = ("ontology", "all")

@@ -45,8 +45,8 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from ..demo import HandTrack, ObjectTrack
-from .detections import instance_name
+from pbd_bt.observe.demonstration import HandTrack, ObjectTrack
+from pbd_bt.observe.detections import instance_name
 
 _BIG = 1e6
 
@@ -755,7 +755,7 @@ class HandCandidate:
     """A hand seen in one frame. ``position``: (2,) px (the wrist); ``right``: the source's belief
     (0..1) that this is the person's *own right* hand (0.5: no idea); ``score``: 0..1 confidence;
     ``box``: (4,) px or None; ``roll``: hand landmarks' in-plane roll (deg, see
-    :class:`~pbd_bt.demo.HandTrack`) as the source fitted them — for the hand it *labelled*, so it
+    :class:`~pbd_bt.observe.demonstration.HandTrack`) as the source fitted them — for the hand it *labelled*, so it
     is kept only where that label agrees with the side the hand is assigned."""
 
     position: np.ndarray

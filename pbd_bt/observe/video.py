@@ -1,5 +1,5 @@
 """Video observation: a video file (mp4, avi, anything OpenCV decodes) or a folder of images ->
-:class:`~pbd_bt.demo.Demonstration` (2D, pixels, ``up=(0, -1)``).
+:class:`~pbd_bt.observe.demonstration.Demonstration` (2D, pixels, ``up=(0, -1)``).
 
 Per frame:
 
@@ -14,7 +14,7 @@ Per frame:
   carried a tracked object, only continue them); ``meta["hand_carried_frames"]`` counts the frames
   whose box was inferred from the hand carrying the object;
 * hand roll — the in-plane angle of the knuckle axis from the hand landmarks
-  (:attr:`~pbd_bt.demo.HandTrack.roll`), rotation evidence for C10 when a held object is turned over;
+  (:attr:`~pbd_bt.observe.demonstration.HandTrack.roll`), rotation evidence for C10 when a held object is turned over;
 * the table region ``T`` is a ``dining table`` box seen in the first second, when there is one.
 
 Bad input raises :class:`~pbd_bt.errors.InputError` naming the file: a file OpenCV cannot open, a
@@ -34,11 +34,11 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from ..demo import Demonstration
-from ..errors import InputError
-from .backends import make_detector, make_hands, require
-from .perception_config import PerceptionConfig
-from .tracker import HandCandidate, IoUTracker, assign_hand_sides, table_from_objects
+from pbd_bt.observe.demonstration import Demonstration
+from pbd_bt.errors import InputError
+from pbd_bt.observe.backends import make_detector, make_hands, require
+from pbd_bt.observe.perception_config import PerceptionConfig
+from pbd_bt.observe.tracker import HandCandidate, IoUTracker, assign_hand_sides, table_from_objects
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 DEFAULT_FPS = 30.0
@@ -130,14 +130,14 @@ def open_frames(path: str | Path) -> FrameSource:
 def make_class_filter(mode: str) -> tuple[Callable[[str], bool], str]:
     """Which detector classes to keep: ``(keep(label) -> bool, description)``.
 
-    ``"ontology"``: classes :meth:`pbd_bt.ontology.Ontology.resolve` knows, plus ``dining table``
+    ``"ontology"``: classes :meth:`pbd_bt.knowledge.ontology.Ontology.resolve` knows, plus ``dining table``
     (it gives the table region); never ``person`` (the demonstrator). Falls back to a built-in
     list of tabletop COCO classes when the ontology cannot be loaded. ``"all"``: all but person.
     """
     if mode == "all":
         return (lambda label: label.strip().lower() != "person"), "all classes but person"
     try:
-        from ..ontology import Ontology  # type: ignore[attr-defined]
+        from pbd_bt.knowledge.ontology import Ontology  # type: ignore[attr-defined]
         try:
             onto = Ontology.load(reason=False)  # names only: no reasoner (Java) needed for a filter
         except TypeError:
@@ -203,7 +203,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
                                                                      input_width=cfg.hand_input_width)
     pose = None
     if cfg.pose != "off" and hb is not None and getattr(hb, "name", "").startswith("mediapipe"):
-        from .backends.mediapipe_backend import MediaPipePose
+        from pbd_bt.observe.backends.mediapipe_backend import MediaPipePose
         pose = MediaPipePose()
     if detector is False:
         det = None

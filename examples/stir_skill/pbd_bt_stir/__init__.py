@@ -1,13 +1,13 @@
 """Example pbd-bt plugin: the ``stir`` skill, registered through the ``pbd_bt.skills`` entry point,
-and the stir action definition (``stir.yaml``), registered through ``pbd_bt.actions``."""
+and the stir action definition (``stir.yaml``), registered through ``pbd_bt.recognise.action_defs``."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pbd_bt.world import FailureReason
+from pbd_bt.execute.world import FailureReason
 from pbd_bt_skills import Port, Skill, register_skill
-from pbd_bt_skills.base import HAND_PORT
+from pbd_bt.skill.base import HAND_PORT
 
 #: The recogniser's action definition for stirring (pbd_bt.action_defs/1).
 ACTIONS_FILE = str(Path(__file__).with_name("stir.yaml"))

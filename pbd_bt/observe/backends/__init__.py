@@ -23,7 +23,7 @@ from typing import Any, Mapping, Protocol
 
 import numpy as np
 
-from ...errors import InputError, PbdBtError
+from pbd_bt.errors import InputError, PbdBtError
 
 PERCEPTION_EXTRA = 'pip install "pbd-bt[perception]"'
 #: import name -> (pip package, what it is for)
@@ -82,12 +82,12 @@ def make_detector(spec: str | None, *, classes: str | Path | Mapping[int, str] |
     if spec is not None and spec.strip().lower() == "none":
         return None
     if spec is None or spec in ("default", "yolox", "yolox_nano"):
-        from .models import default_model_path
+        from pbd_bt.observe.backends.models import default_model_path
         path = default_model_path()
         return _onnx(path, classes, layout, conf, nms_iou, threads)
     cpath = _colour_path(spec)
     if cpath is not None:
-        from .colour import ColourDetector
+        from pbd_bt.observe.backends.colour import ColourDetector
         return ColourDetector.from_yaml(cpath, role="objects")
     p = Path(spec)
     if p.suffix.lower() != ".onnx" and not p.is_file():
@@ -97,7 +97,7 @@ def make_detector(spec: str | None, *, classes: str | Path | Mapping[int, str] |
 
 
 def _onnx(path: Path, classes: Any, layout: str, conf: float, nms_iou: float, threads: int | None) -> ObjectDetector:
-    from .onnx_detector import OnnxDetector
+    from pbd_bt.observe.backends.onnx_detector import OnnxDetector
     return OnnxDetector(path, classes=classes, layout=layout, conf=conf, nms_iou=nms_iou, threads=threads)
 
 
@@ -108,11 +108,11 @@ def make_hands(spec: str | None, *, mirrored: bool = False, input_width: int | N
     if s.lower() == "none":
         return None
     if s.lower() in ("mediapipe", "mediapipe-lite", "mediapipe-full"):
-        from .mediapipe_backend import MediaPipeHands
+        from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
         return MediaPipeHands(model_complexity=1 if s.lower() == "mediapipe-full" else 0,
                               mirrored=mirrored, input_width=input_width)
     cpath = _colour_path(s)
     if cpath is not None:
-        from .colour import ColourDetector
+        from pbd_bt.observe.backends.colour import ColourDetector
         return ColourDetector.from_yaml(cpath, role="hands")
     raise InputError(f"unknown hand backend {spec!r}", expected="mediapipe, mediapipe-full, colour:CONFIG.yaml or none")

@@ -27,9 +27,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ...errors import InputError
-from ..tracker import Detections, HandCandidate
-from . import require
+from pbd_bt.errors import InputError
+from pbd_bt.observe.tracker import Detections, HandCandidate
+from pbd_bt.observe.backends import require
 
 
 @dataclass(frozen=True)

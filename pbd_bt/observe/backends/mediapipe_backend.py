@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..tracker import HandCandidate
-from . import require
+from pbd_bt.observe.tracker import HandCandidate
+from pbd_bt.observe.backends import require
 
 #: COCO-18 keypoint k <- BlazePose landmark(s) (a tuple is averaged: the neck is the shoulders' mid)
 BLAZEPOSE_TO_COCO18: tuple[tuple[int, ...], ...] = (

@@ -16,8 +16,8 @@ import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
-from ...errors import PbdBtError
-from ...fileio import atomic_path
+from pbd_bt.errors import PbdBtError
+from pbd_bt.fileio import atomic_path
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ...errors import InputError
-from ..detections import COCO80, check_class_count, load_class_names
-from ..tracker import Detections, nms
-from . import require
+from pbd_bt.errors import InputError
+from pbd_bt.observe.detections import COCO80, check_class_count, load_class_names
+from pbd_bt.observe.tracker import Detections, nms
+from pbd_bt.observe.backends import require
 
 LAYOUTS = ("auto", "yolox", "yolov5", "yolov8", "end2end")
 STRIDES = (8, 16, 32)

@@ -1,0 +1,452 @@
+"""The SAPIEN scene: table, Panda, objects built from primitives, particles; stepping and sensing.
+
+CPU PhysX, no render device unless ``render=True`` (then Vulkan is prepared first, see
+:mod:`pbd_bt.execute.sim.vulkan`). The Panda comes from ManiSkill's assets (``panda_v2.urdf``); its links
+ignore gravity (an ideal gravity compensation, as a real Panda's controller provides) and every
+joint is a PhysX PD drive. Each physics step sets the drive targets from the active trajectory
+(position and velocity feed-forward), so motion is tracked by the joint PD controller.
+
+Tracking: TOPP-RA's path is sampled at the end of every physics step; the drives get that
+position and velocity as targets and the arm gets the inverse-dynamics torque M(q) q̈ + C q̇ of
+the path as a feed-forward joint force, so the PD loop (4000 N m/rad, 400 N m s/rad) only
+corrects small errors and a motion settles within a few milliseconds of its TOPP-RA time.
+
+World frame: the table top is z = 0; lengths m, time s, angles rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from pbd_bt.execute.sim.geometry import ObjectGeometry, Part, Pose, quat_from_axis_angle, quat_mul, yaw_quat
+from pbd_bt.execute.sim.scene_spec import ObjectPose, ObjectSpec, SceneSpec
+
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+TCP_LINK = "panda_hand_tcp"
+FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")
+#: PD gains of the arm drives (N m / rad, N m s / rad). Stiffer than ManiSkill's 1e3/1e2 so the
+#: tracking lag under TOPP-RA's accelerations stays in the millirad range.
+ARM_STIFFNESS = 4.0e3
+ARM_DAMPING = 4.0e2
+ARM_FORCE_LIMIT = 200.0
+FINGER_STIFFNESS = 1.0e3
+FINGER_DAMPING = 1.0e2
+FINGER_FORCE_LIMIT = 40.0
+FINGER_OPEN = 0.04
+#: Per-shape PhysX contact offsets (m), see SimEnv._set_contact_offsets.
+CONTACT_OFFSET_PARTICLE = 0.002
+CONTACT_OFFSET_OBJECT = 0.003
+CONTACT_OFFSET_ROBOT = 0.004
+
+
+def panda_urdf() -> str:
+    """ManiSkill's Panda URDF, located without importing mani_skill (which pulls in torch)."""
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.find_spec("mani_skill")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("mani_skill is not installed (pip install 'pbd-bt[sim]')")
+    path = Path(list(spec.submodule_search_locations)[0]) / "assets" / "robots" / "panda" / "panda_v2.urdf"
+    if not path.is_file():
+        raise FileNotFoundError(path)
+    return str(path)
+
+
+def _sapien():
+    import sapien  # noqa: WPS433 (heavy, import on use)
+    return sapien
+
+
+@dataclass
+class SimObject:
+    """A scene object in the running simulation."""
+
+    spec: ObjectSpec
+    entity: object  # sapien.Entity
+    body: object  # PhysxRigidDynamicComponent
+    particles: list = field(default_factory=list)  # PhysxRigidDynamicComponent of its contents
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def geometry(self) -> ObjectGeometry:
+        return self.spec.geometry
+
+    def pose(self) -> Pose:
+        p = self.entity.pose  # type: ignore[attr-defined]
+        return Pose.from_pq(p.p, p.q)
+
+
+class SimEnv:
+    """A built scene. ``step()`` advances one physics step (``timestep`` s)."""
+
+    def __init__(self, spec: SceneSpec, seed: int = 0, *, render: bool = False,
+                 initial_poses: dict[str, ObjectPose] | None = None):
+        self.spec = spec
+        self.seed = int(seed)
+        self.render = bool(render)
+        if self.render:
+            from pbd_bt.execute.sim.vulkan import prepare_vulkan
+            prepare_vulkan()
+        sapien = _sapien()
+        import sapien.physx as physx
+        # Same scene config for every run (deterministic; PCM, TGS are SAPIEN's defaults).
+        physx.set_scene_config(gravity=np.array([0, 0, -9.81], dtype=np.float32), bounce_threshold=2.0,
+                               enable_pcm=True, enable_tgs=True, enable_ccd=False,
+                               enable_enhanced_determinism=True, enable_friction_every_iteration=True,
+                               cpu_workers=0)
+        systems = [physx.PhysxCpuSystem()]
+        if self.render:
+            systems.append(sapien.render.RenderSystem())
+        self.scene = sapien.Scene(systems)
+        self.timestep = spec.physics.timestep
+        self.scene.set_timestep(self.timestep)
+        self.time = 0.0
+        self.steps = 0
+        self.step_callbacks: list[Callable[["SimEnv"], None]] = []
+        self.controller: Callable[["SimEnv"], None] | None = None
+        self._build_table()
+        self._build_robot()
+        self.poses = initial_poses or spec.sample_poses(self.seed)
+        self.objects: dict[str, SimObject] = {}
+        rng = np.random.default_rng(self.seed + 7919)
+        for o in spec.objects:
+            self.objects[o.name] = self._build_object(o, self.poses[o.name], rng)
+        self._set_contact_offsets()
+        if self.render:
+            self.scene.set_ambient_light([0.45, 0.45, 0.45])
+            self.scene.add_directional_light([0.3, 0.6, -1.0], [0.8, 0.8, 0.8], shadow=True)
+            self.scene.add_point_light([0.3, -0.3, 1.2], [0.4, 0.4, 0.4])
+        self.settle()
+
+    # ------------------------------------------------------------------ building
+    def _material(self, friction: float, restitution: float = 0.0):
+        import sapien.physx as physx
+        return physx.PhysxMaterial(friction, friction, restitution)
+
+    def _build_table(self) -> None:
+        t = self.spec.table
+        sapien = _sapien()
+        b = self.scene.create_actor_builder()
+        hs = [t.size[0] / 2, t.size[1] / 2, t.thickness / 2]
+        pose = sapien.Pose([t.center[0], t.center[1], -t.thickness / 2])
+        b.add_box_collision(pose=pose, half_size=hs, material=self._material(t.friction))
+        if self.render:
+            b.add_box_visual(pose=pose, half_size=hs, material=list(t.colour))
+            # legs, for the looks only
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    b.add_box_visual(pose=sapien.Pose([t.center[0] + sx * (hs[0] - 0.05),
+                                                       t.center[1] + sy * (hs[1] - 0.05), -0.4]),
+                                     half_size=[0.025, 0.025, 0.38], material=[0.3, 0.25, 0.2])
+        b.set_name("table")
+        self.table = b.build_static(name="table")
+        # A floor catches what falls off the table (and counts as spilled).
+        g = self.scene.create_actor_builder()
+        g.add_box_collision(pose=sapien.Pose([0, 0, -0.80]), half_size=[3, 3, 0.02],
+                            material=self._material(0.8))
+        if self.render:
+            g.add_box_visual(pose=sapien.Pose([0, 0, -0.80]), half_size=[3, 3, 0.02], material=[0.8, 0.8, 0.78])
+        self.floor = g.build_static(name="floor")
+
+    def _build_robot(self) -> None:
+        sapien = _sapien()
+        r = self.spec.robot
+        loader = self.scene.create_urdf_loader()
+        loader.fix_root_link = True
+        loader.set_link_material("panda_leftfinger", 2.0, 2.0, 0.0)
+        loader.set_link_material("panda_rightfinger", 2.0, 2.0, 0.0)
+        loader.set_link_patch_radius("panda_leftfinger", 0.1)
+        loader.set_link_patch_radius("panda_rightfinger", 0.1)
+        loader.set_link_min_patch_radius("panda_leftfinger", 0.1)
+        loader.set_link_min_patch_radius("panda_rightfinger", 0.1)
+        ab = loader.load_file_as_articulation_builder(panda_urdf())
+        if not self.render:
+            for lb in ab.link_builders:
+                lb.visual_records = []
+        ab.set_initial_pose(sapien.Pose([r.base[0], r.base[1], 0.0], yaw_quat(r.base_yaw)))
+        self.robot = ab.build(fix_root_link=True)
+        self.robot.set_name("panda")
+        self.base_pose = Pose.from_pq([r.base[0], r.base[1], 0.0], yaw_quat(r.base_yaw))
+        self.links = {l.name: l for l in self.robot.links}
+        self.tcp = self.links[TCP_LINK]
+        self.hand = self.links["panda_hand"]
+        self.fingers = [self.links[n] for n in FINGER_LINKS]
+        joints = {j.name: j for j in self.robot.active_joints}
+        self.arm_joints = [joints[n] for n in ARM_JOINTS]
+        self.finger_joints = [joints[n] for n in FINGER_JOINTS]
+        for l in self.robot.links:
+            l.disable_gravity = True
+        q0 = np.array(r.qpos, dtype=float)
+        self.robot.set_qpos(q0)
+        self.robot.set_qvel(np.zeros(9))
+        for j, q in zip(self.arm_joints, q0[:7]):
+            j.set_drive_properties(ARM_STIFFNESS, ARM_DAMPING, ARM_FORCE_LIMIT, "force")
+            j.set_drive_target(float(q))
+            j.set_drive_velocity_target(0.0)
+        for j, q in zip(self.finger_joints, q0[7:]):
+            j.set_drive_properties(FINGER_STIFFNESS, FINGER_DAMPING, FINGER_FORCE_LIMIT, "force")
+            j.set_drive_target(float(q))
+        self.robot.set_solver_position_iterations(12)
+        self.robot.set_solver_velocity_iterations(1)
+        self.arm_target = q0[:7].copy()
+        self.arm_vel_target = np.zeros(7)
+        #: Feed-forward joint torques (7,) for this step (inverse dynamics of the timed path).
+        self.arm_torque_ff = np.zeros(7)
+        self.pinocchio = self.robot.create_pinocchio_model()
+        self.gripper_target = float(q0[7])
+
+    def _add_part(self, builder, part: Part, material, density: float, colour) -> None:
+        sapien = _sapien()
+        pose = sapien.Pose(list(part.pose.p), list(part.pose.q))
+        if part.kind == "box":
+            builder.add_box_collision(pose=pose, half_size=list(part.half_size), material=material, density=density)
+            if self.render:
+                builder.add_box_visual(pose=pose, half_size=list(part.half_size), material=colour)
+        elif part.kind in ("cylinder", "capsule"):
+            # SAPIEN's cylinders and capsules lie along their local x; ours along z.
+            q = quat_mul(part.pose.q, quat_from_axis_angle([0, 1, 0], -math.pi / 2))
+            pose = sapien.Pose(list(part.pose.p), list(q))
+            if part.kind == "cylinder":
+                builder.add_cylinder_collision(pose=pose, radius=part.radius, half_length=part.half_height,
+                                               material=material, density=density)
+                if self.render:
+                    builder.add_cylinder_visual(pose=pose, radius=part.radius, half_length=part.half_height,
+                                                material=colour)
+            else:
+                builder.add_capsule_collision(pose=pose, radius=part.radius, half_length=part.half_height,
+                                              material=material, density=density)
+                if self.render:
+                    builder.add_capsule_visual(pose=pose, radius=part.radius, half_length=part.half_height,
+                                               material=colour)
+        elif part.kind == "sphere":
+            builder.add_sphere_collision(pose=pose, radius=part.radius, material=material, density=density)
+            if self.render:
+                builder.add_sphere_visual(pose=pose, radius=part.radius, material=colour)
+        else:  # pragma: no cover
+            raise ValueError(part.kind)
+
+    def _build_object(self, o: ObjectSpec, pose: ObjectPose, rng: np.random.Generator) -> SimObject:
+        sapien = _sapien()
+        geom = o.geometry
+        vol = sum(_part_volume(p) for p in geom.parts)
+        density = o.mass / max(vol, 1e-9)
+        b = self.scene.create_actor_builder()
+        mat = self._material(o.friction)
+        colour = list(o.colour)
+        for part in geom.parts:
+            c = colour
+            if o.shape == "plant" and part.kind == "sphere":
+                c = [0.15, 0.55, 0.15]
+            elif o.shape == "plant" and part.kind == "cylinder" and part.radius < 0.01:
+                c = [0.2, 0.45, 0.15]
+            self._add_part(b, part, mat, density, c)
+        b.set_name(o.name)
+        # ~2 mm above the table so nothing starts in penetration.
+        world = Pose.from_pq([pose.x, pose.y, 0.002], yaw_quat(pose.yaw))
+        b.set_initial_pose(sapien.Pose(list(world.p), list(world.q)))
+        entity = b.build(name=o.name)
+        body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+        body.set_solver_position_iterations(8)
+        body.set_solver_velocity_iterations(1)
+        sim = SimObject(o, entity, body)
+        if o.contents is not None:
+            sim.particles = self._fill(o, world, rng)
+        return sim
+
+    def _fill(self, o: ObjectSpec, world: Pose, rng: np.random.Generator) -> list:
+        """Particles on a loose grid inside the hollow, bottom up, with a little seeded jitter."""
+        sapien = _sapien()
+        c = o.contents
+        assert c is not None
+        r = c.radius
+        pts = particle_layout(o, rng)
+        world_pts = world.apply(pts)
+        mat = self._material(c.friction, 0.0)
+        colour = {"water": [0.2, 0.45, 0.95], "milk": [0.95, 0.95, 0.92], "sauce": [0.8, 0.15, 0.1], "spaghetti": [0.95, 0.85, 0.45],
+                  "cereals": [0.85, 0.6, 0.25], "sand": [0.8, 0.7, 0.5]}[c.kind]
+        density = c.mass / (4.0 / 3.0 * math.pi * r ** 3)
+        out = []
+        for i, p in enumerate(world_pts):
+            b = self.scene.create_actor_builder()
+            b.add_sphere_collision(radius=r, material=mat, density=density)
+            if self.render:
+                b.add_sphere_visual(radius=r, material=colour)
+            b.set_initial_pose(sapien.Pose(list(p)))
+            e = b.build(name=f"{o.name}__particle{i}")
+            body = e.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+            body.set_solver_position_iterations(4)
+            body.set_solver_velocity_iterations(1)
+            # Damping stands in for viscosity: PhysX spheres otherwise roll without loss and
+            # climb straight out of a shallow bowl.
+            body.set_linear_damping(0.2)
+            body.set_angular_damping(3.0)
+            body.set_max_depenetration_velocity(0.5)
+            out.append(body)
+        return out
+
+    def _set_contact_offsets(self) -> None:
+        """Small contact offsets: PhysX makes a contact pair for every two shapes closer than the
+        sum of their offsets, and SAPIEN's default (1 cm) gives each particle dozens of pairs.
+        Particle-particle 4 mm, particle-wall 5 mm keep the pair count low (about 3x faster
+        than the default with 60 moving particles); walls are >= 6 mm thick and a particle
+        moves < 15 mm per step at 120 Hz, so depenetration pushes it back the way it came."""
+        for o in self.objects.values():
+            for sh in o.body.get_collision_shapes():
+                sh.set_contact_offset(CONTACT_OFFSET_OBJECT)
+            for b in o.particles:
+                for sh in b.get_collision_shapes():
+                    sh.set_contact_offset(CONTACT_OFFSET_PARTICLE)
+        for l in self.robot.links:
+            for sh in l.get_collision_shapes():
+                sh.set_contact_offset(CONTACT_OFFSET_ROBOT)
+        for actor in (self.table, self.floor):
+            for c in actor.components:
+                for sh in getattr(c, "collision_shapes", []):
+                    sh.set_contact_offset(CONTACT_OFFSET_ROBOT)
+
+    # ------------------------------------------------------------------ stepping
+    def settle(self, seconds: float = 0.6) -> None:
+        """Let objects and particles come to rest before anything runs (not counted as task time)."""
+        n = int(round(seconds / self.timestep))
+        for _ in range(n):
+            self._apply_targets()
+            self.scene.step()
+        self.time = 0.0
+        self.steps = 0
+
+    def _apply_targets(self) -> None:
+        for j, q, qd in zip(self.arm_joints, self.arm_target, self.arm_vel_target):
+            j.set_drive_target(float(q))
+            j.set_drive_velocity_target(float(qd))
+        for j in self.finger_joints:
+            j.set_drive_target(self.gripper_target)
+        self.robot.set_qf(np.concatenate([self.arm_torque_ff, [0.0, 0.0]]))
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Arm torques (M, 7) that produce accelerations ``qdd`` at ``q``, ``qd`` (each (M, 7)):
+        M(q) qdd + C(q, qd) qd, without gravity (the links ignore it)."""
+        out = np.zeros_like(qdd)
+        full = np.zeros(9)
+        fv = np.zeros(9)
+        for i in range(len(q)):
+            full[:7] = q[i]
+            full[7:] = self.gripper_target
+            fv[:7] = qd[i]
+            M = self.pinocchio.compute_generalized_mass_matrix(full)[:7, :7]
+            C = self.pinocchio.compute_coriolis_matrix(full, fv)[:7, :7]
+            out[i] = M @ qdd[i] + C @ qd[i]
+        return out
+
+    def step(self) -> None:
+        """One physics step: the controller (if any) sets targets, PhysX steps, callbacks run."""
+        if self.controller is not None:
+            self.controller(self)
+        self._apply_targets()
+        self.scene.step()
+        self.steps += 1
+        self.time = self.steps * self.timestep
+        for cb in self.step_callbacks:
+            cb(self)
+
+    # ------------------------------------------------------------------ sensing
+    def qpos(self) -> np.ndarray:
+        """Full Panda qpos (9,): 7 arm joints, 2 fingers."""
+        return np.asarray(self.robot.get_qpos(), dtype=float)
+
+    def qvel(self) -> np.ndarray:
+        return np.asarray(self.robot.get_qvel(), dtype=float)
+
+    def tcp_pose(self) -> Pose:
+        p = self.tcp.entity_pose
+        return Pose.from_pq(p.p, p.q)
+
+    def hand_pose(self) -> Pose:
+        p = self.hand.entity_pose
+        return Pose.from_pq(p.p, p.q)
+
+    def object_pose(self, name: str) -> Pose:
+        return self.objects[name].pose()
+
+    def particle_positions(self, name: str) -> np.ndarray:
+        """World positions (N, 3) of the particles ``name`` was filled with."""
+        ps = self.objects[name].particles
+        if not ps:
+            return np.zeros((0, 3))
+        return np.array([b.entity_pose.p for b in ps], dtype=float)
+
+    def all_particles(self) -> dict[str, np.ndarray]:
+        return {n: self.particle_positions(n) for n, o in self.objects.items() if o.particles}
+
+    def finger_contacts(self, name: str) -> tuple[bool, bool]:
+        """Whether the left / right finger touches object ``name`` now."""
+        body = self.objects[name].body
+        left, right = self.fingers
+        touch = [False, False]
+        for c in self.scene.get_contacts():
+            b0, b1 = c.bodies
+            for k, f in enumerate((left, right)):
+                if (b0 is f and b1 is body) or (b1 is f and b0 is body):
+                    if any(pt.separation < 0.003 for pt in c.points):
+                        touch[k] = True
+        return touch[0], touch[1]
+
+    def state_digest(self) -> list[float]:
+        """Object positions (rounded), for determinism checks."""
+        out = []
+        for n in sorted(self.objects):
+            out += [round(float(v), 6) for v in self.objects[n].pose().p]
+        return out
+
+
+def particle_layout(o: ObjectSpec, rng: np.random.Generator) -> np.ndarray:
+    """Where a container's particles start (its local frame, (count, 3)): a loose grid inside the
+    hollow, bottom up, with a little seeded jitter (draws from ``rng``)."""
+    c = o.contents
+    it = o.geometry.interior
+    assert c is not None and it is not None
+    r = c.radius
+    gap = 2.0 * r * 1.15
+    pts = []
+    z = it.z0 + r + 0.002
+    layer = 0
+    # Above a bottle's neck the layers hold one particle each: they drop in while settling.
+    z_top = it.z1 + (0.5 if it.neck_z > 0 else 0.2)
+    while len(pts) < c.count and z < z_top:
+        off = (gap / 2.0) * (layer % 2)
+        if it.shape == "cylinder":
+            # A bottle's hollow narrows above its shoulder: a layer there must fit the neck.
+            lim = min(it.radius_at(z - r), it.radius_at(z + r)) - r - 0.002
+            n = int(lim // gap) + 1
+            for i in range(-n, n + 1):
+                for j in range(-n, n + 1):
+                    x, y = i * gap + off, j * gap + off
+                    if math.hypot(x, y) <= lim:
+                        pts.append((x, y, z))
+        else:
+            lx, ly = it.half_x - r - 0.002, it.half_y - r - 0.002
+            for x in np.arange(-lx + off / 2, lx + 1e-9, gap):
+                for y in np.arange(-ly + off / 2, ly + 1e-9, gap):
+                    pts.append((float(x), float(y), z))
+        z += gap
+        layer += 1
+    pts = np.array(pts[: c.count], dtype=float)
+    pts[:, :2] += rng.uniform(-0.1, 0.1, size=(len(pts), 2)) * r
+    return pts
+
+
+def _part_volume(p: Part) -> float:
+    if p.kind == "box":
+        return 8.0 * p.half_size[0] * p.half_size[1] * p.half_size[2]
+    if p.kind == "cylinder":
+        return math.pi * p.radius ** 2 * 2 * p.half_height
+    if p.kind == "capsule":
+        return math.pi * p.radius ** 2 * 2 * p.half_height + 4.0 / 3.0 * math.pi * p.radius ** 3
+    return 4.0 / 3.0 * math.pi * p.radius ** 3

@@ -1,0 +1,611 @@
+"""Recognise actions (pick, place, pour, user actions) from a :class:`Demonstration`.
+
+Method (Memmesheimer et al., with the constraints of :mod:`pbd_bt.recognise.constraints`):
+
+1. initial scene analysis (:func:`pbd_bt.recognise.scene_analysis.analyse_scene`): table T, resting boxes, active /
+   passive objects and affordances from the ontology;
+2. per hand h and active object o, *hold episodes*: runs of C5 (gaps bridged) of at least th_n
+   frames (C7) in which the object moves with the hand (C9 on at least th_n frames), leaves
+   its resting place by ``lift`` and is lifted (its underside rises above its rest: a hand
+   that slides, knocks, covers or uncovers an object moves its box but does not lift it). One
+   hand holds one object at a time: overlapping candidates for the same hand keep the object
+   that moved most with it. Episodes of the same (h, o) split by a tracking loss are merged
+   when the object did not come to rest in between;
+3. action definitions (built-in ``pbd_bt/data/actions.yaml`` plus user files, same format)
+   turn episodes into actions: ``hold_start`` (pick), ``hold_end`` (place: only in an episode
+   that has a pick — a place without one is a hand leaving an object it was not seen to take),
+   ``during_hold`` (pour, or a user's stir);
+4. activities from a grammar file (:mod:`pbd_bt.recognise.activities`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from pbd_bt.recognise.action_defs import Action, ActionSequence
+from pbd_bt.recognise.activities import ActivityRule, load_grammar, match_activities
+from pbd_bt.recognise.constraints import CONSTRAINTS, FrameData, close_gaps, min_run, runs
+from pbd_bt.observe.demonstration import Demonstration
+from pbd_bt.errors import InputError
+from pbd_bt.recognise.params import Params
+from pbd_bt.resources import package_data
+from pbd_bt.recognise.scene_analysis import SceneAnalysis, analyse_scene
+from pbd_bt.yamlutil import load_yaml
+
+DEFS_FORMAT = "pbd_bt.action_defs/1"
+PHASES = ("hold_start", "hold_end", "during_hold")
+
+
+# ---------------------------------------------------------------------------------------------
+# action definitions
+
+
+@dataclass(frozen=True)
+class RoleSpec:
+    """Requirements on an object role: g_m (None = either) and affordances (C3/C4)."""
+
+    active: bool | None = None
+    affordances: tuple[str, ...] = ()
+
+    def accepts(self, info) -> bool:
+        if info.cls is None:
+            return False
+        if self.active is not None and info.active != self.active:
+            return False
+        return all(info.affords(a) for a in self.affordances)
+
+    def constraint_ids(self, role: str) -> list[str]:
+        ids = []
+        if role == "object":
+            if self.active:
+                ids.append("C1")
+            if self.affordances:
+                ids.append("C3")
+        else:
+            if self.active is False:
+                ids.append("C2")
+            if self.affordances:
+                ids.append("C4")
+        return ids
+
+
+@dataclass(frozen=True)
+class ActionDef:
+    name: str
+    phase: str
+    object: RoleSpec
+    target: RoleSpec | None = None
+    frame_constraints: tuple[str, ...] = ()
+    coverage: tuple[tuple[str, float], ...] = ()
+    min_duration_s: float = 0.0
+    source: str = ""
+
+
+def parse_action_defs(text: str, path: str) -> list[ActionDef]:
+    data, lines = load_yaml(text, path)
+    if not isinstance(data, dict):
+        raise InputError("action definitions must be a mapping", path=path, line=1)
+    extra = set(data) - {"format", "actions"}
+    if extra:
+        raise InputError(f"unknown keys {sorted(extra)}", path=path, line=lines.get((sorted(extra)[0],)),
+                         expected="format, actions")
+    if data.get("format") != DEFS_FORMAT:
+        raise InputError(f"format is {data.get('format')!r}", path=path, line=lines.get(("format",), 1),
+                         expected=f"'{DEFS_FORMAT}'")
+    acts = data.get("actions")
+    if not isinstance(acts, dict) or not acts:
+        raise InputError("'actions' must be a non-empty mapping", path=path, line=lines.get(("actions",)))
+    out = []
+    for name, spec in acts.items():
+        at = ("actions", name)
+        ln = lines.get(at)
+
+        def err(msg: str, key: str | None = None, expected: str | None = None) -> InputError:
+            return InputError(f"action {name!r}: {msg}", path=path,
+                              line=lines.get(at + (key,), ln) if key else ln, expected=expected)
+
+        if not isinstance(spec, dict):
+            raise err("must be a mapping")
+        allowed = {"phase", "object", "target", "frame_constraints", "coverage", "min_duration_s"}
+        for k in spec:
+            if k not in allowed:
+                raise err(f"unknown key {k!r}", k, f"one of {sorted(allowed)}")
+        phase = spec.get("phase")
+        if phase not in PHASES:
+            raise err(f"phase {phase!r}", "phase", f"one of {list(PHASES)}")
+
+        def role(key: str) -> RoleSpec | None:
+            r = spec.get(key)
+            if r is None:
+                return None
+            if not isinstance(r, dict) or set(r) - {"active", "affordances"}:
+                raise err(f"{key} must be a mapping with 'active' and/or 'affordances'", key)
+            act = r.get("active")
+            if act not in (None, True, False):
+                raise err(f"{key}.active must be true, false or absent", key)
+            aff = r.get("affordances") or []
+            if not isinstance(aff, list) or not all(isinstance(a, str) for a in aff):
+                raise err(f"{key}.affordances must be a list of names", key)
+            return RoleSpec(act, tuple(aff))
+
+        obj = role("object") or RoleSpec()
+        tgt = role("target")
+        fc = spec.get("frame_constraints") or []
+        cov = spec.get("coverage") or {}
+        if not isinstance(fc, list) or not isinstance(cov, dict):
+            raise err("frame_constraints must be a list and coverage a mapping")
+        for cid in list(fc) + list(cov):
+            if cid not in CONSTRAINTS or cid in ("C1", "C2", "C3", "C4"):
+                raise err(f"unknown frame constraint {cid!r}", None,
+                          f"one of {[c for c in CONSTRAINTS if c not in ('C1', 'C2', 'C3', 'C4')]}")
+            needs_p = "p" in CONSTRAINTS[cid].roles
+            if needs_p and tgt is None:
+                raise err(f"constraint {cid} needs a target role")
+        for cid, frac in cov.items():
+            if not isinstance(frac, (int, float)) or not 0 <= frac <= 1:
+                raise err(f"coverage of {cid} must be a fraction 0..1", "coverage")
+        if phase == "during_hold" and not fc and not cov:
+            raise err("during_hold needs frame_constraints or coverage")
+        mind = spec.get("min_duration_s", 0.0)
+        if not isinstance(mind, (int, float)) or mind < 0:
+            raise err("min_duration_s must be a non-negative number", "min_duration_s")
+        out.append(ActionDef(str(name), phase, obj, tgt, tuple(fc), tuple(cov.items()), float(mind), path))
+    return out
+
+
+ACTIONS_ENTRY_POINT_GROUP = "pbd_bt.actions"
+
+
+def plugin_action_files() -> list[Path]:
+    """Definition files installed plugins register under the ``pbd_bt.recognise.action_defs`` entry-point group
+    (each entry point names a module attribute holding the file's path)."""
+    from importlib.metadata import entry_points
+    out = []
+    for ep in sorted(entry_points(group=ACTIONS_ENTRY_POINT_GROUP), key=lambda e: e.name):
+        try:
+            value = ep.load()
+        except Exception as exc:  # a broken plugin must say which one
+            raise InputError(f"action plugin {ep.name!r} ({ep.value}) failed to load: {exc}") from None
+        out.append(Path(str(value)))
+    return out
+
+
+def load_action_defs(paths: Iterable[str | Path] = (), *, plugins: bool = True) -> list[ActionDef]:
+    """The built-in definitions, then installed plugins' files, then user files; a name may be
+    defined only once (a user file repeating a plugin's file is skipped)."""
+    defs: dict[str, ActionDef] = {}
+    files = [package_data("actions.yaml"), *(plugin_action_files() if plugins else [])]
+    given = [Path(p) for p in paths]
+    files += [p for p in given if all(p.resolve() != f.resolve() for f in files if f.exists())]
+    for i, p in enumerate(files):
+        p = Path(p)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise InputError("action definition file not found", path=str(p)) from None
+        for d in parse_action_defs(text, str(p)):
+            if d.name in defs:
+                raise InputError(f"action {d.name!r} is already defined in {defs[d.name].source}", path=str(p))
+            defs[d.name] = d
+    return list(defs.values())
+
+
+# ---------------------------------------------------------------------------------------------
+# hold episodes
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Hand ``hand`` holds ``obj`` from ``start`` to ``end`` (inclusive frame positions)."""
+
+    hand: str
+    obj: str
+    start: int
+    end: int
+    lifted_at: int | None      # first frame the object is away from its starting rest
+    settled_at: int            # last frame the object is away from its final rest
+    motion_frames: int         # frames with C9
+    max_disp: float
+    starts_at_rest: bool       # the episode begins with the object resting (a pick is visible)
+    near_fraction: float
+
+
+def _rest_centroid(c: np.ndarray, lo: int, hi: int) -> np.ndarray | None:
+    seg = c[max(lo, 0):max(hi, 0) + 1]
+    seg = seg[np.isfinite(seg).all(axis=1)]
+    return None if len(seg) == 0 else np.median(seg, axis=0)
+
+
+def lift_height(fd: FrameData, obj: str, start: int, end: int) -> float:
+    """How far ``obj``'s underside rose during frames ``start..end`` above where it rested when
+    the contact began (px or m, along ``up``), held for th_n/2 frames (one frame's box, a blurred
+    grasp, does not lift it); 0 without data.
+
+    A carried object is lifted off the table. A hand that slides or knocks an object along the
+    table moves it with the hand but does not lift it; a hand whose fingers cover and uncover an
+    object makes the tracker's box shrink and grow with the hand's motion, but from the side or
+    from the top: its underside stays where it rests.
+    """
+    settle = max(2, fd.th_n // 2)
+    under = fd.underside_height(obj)
+    seg = under[max(start - settle, 0):start + settle + 1]
+    seg = seg[np.isfinite(seg)]
+    k = max(1, fd.th_n // 2)
+    if not len(seg) or end - start + 1 < k:
+        return 0.0
+    rise = np.nan_to_num(under[start:end + 1] - float(np.median(seg)), nan=-np.inf)
+    held = np.lib.stride_tricks.sliding_window_view(rise, k).min(axis=1)
+    return float(max(0.0, held.max()))
+
+
+def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -> list[Episode]:
+    """All hold episodes, one object per hand at a time.
+
+    An episode needs the object to move with the hand on th_n frames (C9) and to leave its rest
+    by ``lift`` — and to be lifted (:func:`lift_height`, at least :meth:`FrameData.rise_for`).
+    Candidates that are not lifted are appended to ``rejected`` (with the reason) when given.
+    """
+    cands: list[Episode] = []
+    n = fd.n
+    settle = max(2, fd.th_n // 2)
+    for h in fd.hands:
+        for o, info in fd.scene.objects.items():
+            if info.cls is None or not info.active:
+                continue
+            near = close_gaps(fd.eval('C5', h=h, o=o), fd.gap)
+            near = min_run(near, fd.th_n)  # C7
+            if not near.any():
+                continue
+            c9 = fd.eval('C9', h=h, o=o)
+            c = fd.centroids[o]
+            for s, e in zip(*runs(near)):
+                start_rest = _rest_centroid(c, s - settle, s + settle)
+                end_rest = _rest_centroid(c, e - settle, e + settle)
+                if start_rest is None or end_rest is None:
+                    continue
+                seg = c[s:e + 1]
+                disp0 = np.linalg.norm(seg - start_rest, axis=1)
+                disp1 = np.linalg.norm(seg - end_rest, axis=1)
+                moved = int(np.count_nonzero(c9[s:e + 1]))
+                maxd = float(np.nanmax(disp0)) if np.isfinite(disp0).any() else 0.0
+                if moved < fd.th_n or maxd < fd.lift:
+                    continue
+                with np.errstate(invalid="ignore"):
+                    away0 = np.nonzero(disp0 >= fd.lift)[0]
+                    away1 = np.nonzero(disp1 >= fd.lift)[0]
+                # the pick is visible only if the object rested when the contact began
+                head = c[s:min(e, s + fd.th_n) + 1]
+                head = head[np.isfinite(head).all(axis=1)]
+                at_rest = bool(len(head)) and \
+                    float(np.max(np.linalg.norm(head - start_rest, axis=1))) < fd.lift and \
+                    bool(fd.eval('C11', o=o)[s:s + fd.th_n + 1].any())
+                cands.append(Episode(
+                    hand=h, obj=o, start=int(s), end=int(e),
+                    lifted_at=int(s + away0[0]) if len(away0) else None,
+                    settled_at=int(s + away1[-1]) if len(away1) else int(e),
+                    motion_frames=moved, max_disp=maxd, starts_at_rest=at_rest,
+                    near_fraction=float(np.mean(near[s:e + 1]))))
+    cands = _merge_split(fd, cands)
+    carried = []
+    for ep in cands:
+        rise, need = lift_height(fd, ep.obj, ep.start, ep.end), fd.rise_for(ep.obj)
+        if rise >= need:
+            carried.append(ep)
+        elif rejected is not None:
+            rejected.append({"action": "hold", "hand": ep.hand, "object": ep.obj, "frames": [ep.start, ep.end],
+                             "why": f"not lifted: its underside rose by {rise:.3g} (< {need:.3g}) above where it "
+                                    "was when the contact began (slid, knocked or uncovered)"})
+    cands = carried
+    # one object per hand at a time: drop a candidate overlapping a stronger one of the same hand
+    cands.sort(key=lambda ep: (-ep.motion_frames * ep.max_disp, ep.start))
+    kept: list[Episode] = []
+    for ep in cands:
+        # one shared boundary frame (one hold ends where the next begins) is not an overlap
+        if any(k.hand == ep.hand and min(k.end, ep.end) - max(k.start, ep.start) >= 1 for k in kept):
+            continue
+        kept.append(ep)
+    kept.sort(key=lambda ep: (ep.start, ep.hand))
+    return kept
+
+
+def _merge_split(fd: FrameData, eps: list[Episode]) -> list[Episode]:
+    """Merge consecutive episodes of one (hand, object) when the object never rested between."""
+    eps = sorted(eps, key=lambda e: (e.hand, e.obj, e.start))
+    out: list[Episode] = []
+    for ep in eps:
+        if out and out[-1].hand == ep.hand and out[-1].obj == ep.obj:
+            prev = out[-1]
+            a, b = prev.end + 1, ep.start - 1
+            if b >= a:
+                on = fd.eval('C11', o=ep.obj)[a:b + 1]
+                still = ~fd.eval('moving', o=ep.obj)[a:b + 1]
+                rested = min_run(on & still, fd.th_n).any()
+            else:
+                rested = False
+            if not rested:
+                out[-1] = Episode(prev.hand, prev.obj, prev.start, ep.end,
+                                  prev.lifted_at if prev.lifted_at is not None else ep.lifted_at,
+                                  ep.settled_at, prev.motion_frames + ep.motion_frames,
+                                  max(prev.max_disp, ep.max_disp), prev.starts_at_rest,
+                                  (prev.near_fraction + ep.near_fraction) / 2)
+                continue
+        out.append(ep)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# actions from episodes
+
+
+@dataclass
+class Recognition:
+    """Everything the recogniser computed (for reports and plots), besides the ActionSequence."""
+
+    sequence: ActionSequence
+    scene: SceneAnalysis
+    frame_data: FrameData
+    episodes: list[Episode]
+    rejected: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _hold_start(fd: FrameData, ep: Episode, d: ActionDef) -> Action | None:
+    if not ep.starts_at_rest or ep.lifted_at is None:
+        return None
+    end = max(ep.lifted_at, ep.start + fd.th_n - 1)
+    c9 = fd.eval('C9', h=ep.hand, o=ep.obj)[ep.start:ep.end + 1]
+    conf = float(np.clip(0.5 * ep.near_fraction + 0.5 * min(1.0, ep.max_disp / (2 * fd.lift)), 0, 1))
+    conf *= 0.8 + 0.2 * min(1.0, float(c9.sum()) / max(1, 2 * fd.th_n))
+    cons = d.object.constraint_ids("object") + ["C5", "C7", "C9"]
+    # the pick begins when the grasp does: shortly (th_n) before the object first moves with the
+    # hand, not when the approaching hand first comes within th_d
+    moving = np.nonzero(c9)[0]
+    start = ep.start + max(0, int(moving[0]) - fd.th_n) if len(moving) else ep.start
+    start = min(start, int(end) - fd.th_n + 1) if end - fd.th_n + 1 >= ep.start else ep.start
+    return Action(d.name, ep.hand, ep.obj, None, int(start), int(end), round(conf, 3), tuple(cons))
+
+
+def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, str | None]:
+    """Place: the object stops moving with the hand (not C9), rests on the table (C11), and the
+    hand leaves it (C6, C8). A hand that lingers beside the object after putting it down is
+    common: C6 is then looked for within two seconds and only lowers the confidence if absent."""
+    n = fd.n
+    c9 = fd.eval('C9', h=ep.hand, o=ep.obj)
+    moving = np.nonzero(c9[ep.start:ep.end + 1])[0]
+    last_motion = ep.start + int(moving[-1]) if len(moving) else ep.end
+    release = min(ep.end, max(last_motion, ep.settled_at) + fd.th_n)
+    if release >= n - 1:
+        return None, "demonstration ends while holding"
+    cons = d.object.constraint_ids("object")
+    after = slice(release + 1, min(n, release + 1 + max(fd.th_n, int(fd.demo.fps))))
+    if fd.eval('C9', h=ep.hand, o=ep.obj)[after].mean() > 0.5 \
+            or fd.eval('moving', o=ep.obj)[after].mean() > 0.5:
+        return None, "object keeps moving after release (C9)"
+    cons.append("not C9")
+    on = fd.eval('C11', o=ep.obj)[after]
+    if on.mean() < 0.5:
+        return None, "object is not on the table after release (C11)"
+    look = slice(release + 1, min(n, max(ep.end, release) + 1 + 2 * int(fd.demo.fps)))
+    far = fd.eval('C6', h=ep.hand, o=ep.obj)[look]
+    conf = 0.6 + 0.4 * float(on.mean())
+    if far.any():
+        cons.append("C6")
+        if min_run(far, fd.th_n).any():
+            cons.append("C8")
+    else:
+        conf *= 0.7
+    cons.append("C11")
+    start = min(ep.settled_at, release)
+    if release - start + 1 < fd.th_n:
+        start = max(ep.start, release - fd.th_n + 1)
+    end = ep.end if far.any() else release
+    return Action(d.name, ep.hand, ep.obj, None, int(start), int(max(end, release)), round(conf, 3),
+                  tuple(cons)), None
+
+
+def _opening_distance(fd: FrameData, obj: str, target: str, sel: np.ndarray) -> float:
+    """Mean distance from ``obj``'s centroid to the centre of the top face of ``target``'s box
+    (``up`` decides which face is the top) over the frames ``sel``; inf without data."""
+    box = fd.boxes[target][sel]
+    d = box.shape[-1] // 2
+    lo, hi = box[..., :d], box[..., d:]
+    up = np.asarray(fd.scene.up, float)
+    opening = (lo + hi) / 2.0
+    top = np.where(up > 0, hi, lo)  # the face furthest along up
+    axis = int(np.argmax(np.abs(up)))
+    opening[..., axis] = top[..., axis]
+    diff = fd.centroids[obj][sel] - opening
+    ok = np.isfinite(diff).all(axis=1)
+    return float(np.linalg.norm(diff[ok], axis=1).mean()) if ok.any() else float("inf")
+
+
+def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episode]) -> list[Action]:
+    s, e = ep.start, ep.end
+    targets = [None] if d.target is None else [
+        p for p, info in fd.scene.objects.items()
+        if p != ep.obj and d.target.accepts(info)
+        # an object held at the same time by the other hand is not a passive target
+        and not any(o.obj == p and o.start <= e and s <= o.end for o in hands_eps)]
+    min_len = max(fd.th_n, int(round(d.min_duration_s * fd.demo.fps)))
+    best: list[Action] = []
+    best_key: tuple[int, float] = (0, 0.0)
+    for p in targets:
+        roles = {"h": ep.hand, "o": ep.obj} | ({"p": p} if p else {})
+        mask = np.ones(e - s + 1, bool)
+        for cid in d.frame_constraints:
+            mask &= fd.eval(cid, **roles)[s:e + 1]
+        mask = min_run(close_gaps(mask, fd.gap), min_len)
+        cov_arrays = {cid: fd.eval(cid, **roles)[s:e + 1] for cid, _ in d.coverage}
+        acts = []
+        for a, b in zip(*runs(mask)):
+            ok = True
+            scores = []
+            for cid, frac in d.coverage:
+                got = float(np.mean(cov_arrays[cid][a:b + 1]))
+                scores.append(min(1.0, got / max(frac, 1e-6)))
+                ok &= got >= frac
+            if not ok:
+                continue
+            if d.coverage:
+                # the action lasts while what characterises it happens (the tilt of a pour), not
+                # the whole time the object is over the target: trim to its coverage frames
+                cov = np.zeros(b - a + 1, bool)
+                for cid, _ in d.coverage:
+                    cov |= close_gaps(cov_arrays[cid][a:b + 1], fd.gap)
+                hit = np.nonzero(cov)[0]
+                if len(hit):
+                    a, b = a + max(0, int(hit[0]) - fd.th_n), a + min(b - a, int(hit[-1]) + fd.th_n)
+            cons = d.object.constraint_ids("object") + (d.target.constraint_ids("target") if d.target else [])
+            cons += ["C9"] if "C9" not in d.frame_constraints else []
+            cons += list(d.frame_constraints) + [cid for cid, _ in d.coverage if cid not in d.frame_constraints]
+            conf = float(np.clip(0.7 + 0.3 * (np.mean(scores) if scores else 1.0), 0, 1))
+            acts.append(Action(d.name, ep.hand, ep.obj, p, int(s + a), int(s + b), round(conf, 3),
+                               tuple(dict.fromkeys(cons))))
+        frames = sum(x.end_frame - x.start_frame + 1 for x in acts)
+        if not frames:
+            continue
+        # equal evidence for two targets (both under the spout, e.g. a pot in front of a bowl
+        # in the image): the target whose opening is closest to the object wins, not the track
+        # order. The opening is the centre of the top face of the target's box (in 2D the top
+        # edge, so a pot in front, whose top edge lies lower in the image, loses to the bowl the
+        # cup is held over); mean distance over the action's frames.
+        sel = np.concatenate([np.arange(x.start_frame, x.end_frame + 1) for x in acts])
+        dist = _opening_distance(fd, ep.obj, p, sel) if p is not None else 0.0
+        key = (frames, -dist)
+        if key > best_key or not best:
+            best, best_key = acts, key
+    return best
+
+
+def stitch_identity_switches(demo: Demonstration, max_gap: int, max_dist: float) -> tuple[Demonstration, dict[str, str]]:
+    """Merge object tracks that are one object under two ids (a tracker's identity switch).
+
+    Track B continues track A when both have the same label, B is first seen at most ``max_gap``
+    frames after A was last seen, and B's first centroid lies within ``max_dist`` of A's last.
+    Returns the new demonstration and ``{merged id: kept id}``.
+    """
+    from pbd_bt.observe.demonstration import ObjectTrack
+    info = {}
+    for k, o in demo.objects.items():
+        ok = np.nonzero(o.present())[0]
+        if len(ok):
+            info[k] = (int(ok[0]), int(ok[-1]))
+    tracks = dict(demo.objects)
+    merged: dict[str, str] = {}
+    changed = True
+    while changed:
+        changed = False
+        for a in sorted(tracks, key=lambda k: info.get(k, (1 << 30,))[0]):
+            if a not in info:
+                continue
+            for b in sorted(tracks, key=lambda k: info.get(k, (1 << 30,))[0]):
+                if a == b or b not in info or tracks[a].label != tracks[b].label:
+                    continue
+                a_end, b_start = info[a][1], info[b][0]
+                if not (0 < b_start - a_end <= max_gap + 1):
+                    continue
+                ca, cb = tracks[a].centroid()[a_end], tracks[b].centroid()[b_start]
+                if np.linalg.norm(ca - cb) > max_dist:
+                    continue
+                box = tracks[a].box.copy()
+                box[b_start:] = np.where(np.isnan(box[b_start:]), tracks[b].box[b_start:], box[b_start:])
+                tracks[a] = ObjectTrack(a, tracks[a].label, box, tracks[a].score)
+                info[a] = (info[a][0], info[b][1])
+                del tracks[b]
+                del info[b]
+                merged[b] = a
+                changed = True
+                break
+            if changed:
+                break
+    if not merged:
+        return demo, {}
+    meta = dict(demo.meta)
+    meta["stitched_ids"] = merged
+    return demo.with_(objects=tracks, meta=meta), merged
+
+
+def _partition_episodes(actions: list[Action], episodes: Sequence[Episode]) -> list[Action]:
+    """Make an episode's actions follow one another like annotators label them: the pick lasts
+    until the first action inside the episode begins, the place starts when the last one ends."""
+    import dataclasses
+    out = list(actions)
+    for ep in episodes:
+        mine = [i for i, a in enumerate(out) if a.hand == ep.hand and a.object == ep.obj
+                and ep.start <= a.start_frame and a.end_frame <= max(ep.end, a.end_frame) and a.start_frame <= ep.end]
+        inner = sorted((out[i] for i in mine if out[i].action not in ("pick", "place")), key=lambda a: a.start_frame)
+        if not inner:
+            continue
+        for i in mine:
+            a = out[i]
+            if a.action == "pick" and inner[0].start_frame > a.start_frame:
+                out[i] = dataclasses.replace(a, end_frame=inner[0].start_frame - 1)
+            elif a.action == "place" and inner[-1].end_frame < a.end_frame:
+                out[i] = dataclasses.replace(a, start_frame=inner[-1].end_frame + 1)
+    return out
+
+
+def recognise(demo: Demonstration, ontology=None, params: Params | None = None, *,
+              action_files: Sequence[str | Path] = (), grammar: str | Path | None = None,
+              defs: Sequence[ActionDef] | None = None,
+              rules: Sequence[ActivityRule] | None = None) -> Recognition:
+    """Recognise the actions of ``demo``. ``ontology`` defaults to the bundled kitchen ontology."""
+    params = params or Params()
+    if ontology is None:
+        from pbd_bt.knowledge.ontology import Ontology
+        ontology = Ontology.load()
+    defs = list(defs) if defs is not None else load_action_defs(action_files)
+    rules = list(rules) if rules is not None else load_grammar(grammar)
+    if params.stitch_ids:
+        metric = demo.dim == 3
+        scale_guess = np.nanmedian([np.linalg.norm(o.size()[o.present()][:10], axis=1).mean()
+                                    for o in demo.objects.values() if o.present().any()] or [1.0])
+        demo, _ = stitch_identity_switches(
+            demo, int(round(params.max_gap_s * demo.fps)),
+            params.stitch_dist_m if metric else params.stitch_dist_rel * float(scale_guess))
+    scene = analyse_scene(demo, ontology, params)
+    fd = FrameData.build(demo, scene, params)
+    rejected: list[dict[str, Any]] = []
+    episodes = find_episodes(fd, rejected)
+    actions: list[Action] = []
+    for ep in episodes:
+        info = scene.objects[ep.obj]
+        same_hand_others = [x for x in episodes if x.hand != ep.hand]
+        accepted = [d for d in defs if d.object.accepts(info)]
+        starts = [a for d in accepted if d.phase == "hold_start" and (a := _hold_start(fd, ep, d))]
+        actions += starts
+        for d in accepted:
+            if d.phase == "hold_end":
+                # a place ends a pick: without one in this hold (the object was already moving
+                # when the hand came, or was first seen in it) the "place" is as likely a hand
+                # leaving an object it never held
+                a, why = _hold_end(fd, ep, d) if starts else (None, "no pick in this hold (the object "
+                                                               "was not resting when the contact began)")
+                if a:
+                    actions.append(a)
+                else:
+                    rejected.append({"action": d.name, "hand": ep.hand, "object": ep.obj,
+                                     "frames": [ep.start, ep.end], "why": why})
+            elif d.phase == "during_hold":
+                actions.extend(_during(fd, ep, d, same_hand_others))
+    actions = _partition_episodes(actions, episodes)
+    # map positions back to the input's own frame indices
+    fr = demo.frames
+    actions = [Action(a.action, a.hand, a.object, a.target, int(fr[a.start_frame]), int(fr[a.end_frame]),
+                      a.confidence, a.constraints) for a in actions]
+    actions.sort(key=lambda a: (a.start_frame, a.hand, a.action))
+
+    def is_a(instance: str, cls: str) -> bool:
+        c = scene.objects.get(instance)
+        if c is None or c.cls is None:
+            return False
+        return c.cls == cls or cls in ontology.ancestors(c.cls)
+
+    activities = match_activities(actions, rules, is_a)
+    seq = ActionSequence(source=demo.source, fps=demo.fps, actions=tuple(actions),
+                         activities=tuple(activities),
+                         objects={k: v.cls for k, v in scene.objects.items()})
+    return Recognition(seq, scene, fd, episodes, rejected)
