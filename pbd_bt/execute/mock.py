@@ -282,6 +282,8 @@ class RunReport:
     seed: int | None = None
     source: str | None = None
     world_state: dict[str, Any] = field(default_factory=dict)
+    #: per-tick node statuses (:mod:`pbd_bt.execute.timeline`), for the run viewer
+    timeline: dict[str, Any] = field(default_factory=dict)
 
     @property
     def succeeded(self) -> bool:
@@ -292,7 +294,7 @@ class RunReport:
                 "world": self.world, "seed": self.seed, "status": self.status,
                 "ticks": self.ticks, "max_ticks": self.max_ticks,
                 "last_failure": self.last_failure, "leaves": self.leaves,
-                "world_state": self.world_state}
+                "world_state": self.world_state, "timeline": self.timeline}
 
     def write(self, path: str) -> None:
         """Write the report as JSON, atomically."""
@@ -338,6 +340,8 @@ def run_tree(spec: TreeSpec, world: Any, *, max_ticks: int = 1000, clock: TickCl
         tree = build_tree(spec, registry)
     clock = clock or getattr(world, "clock", None) or TickClock()
     tree.setup(world=world, clock=clock)
+    from pbd_bt.execute.timeline import TimelineRecorder
+    recorder = TimelineRecorder(clock=clock).attach(tree)
     status = "out_of_ticks"
     ticks = 0
     terminal = (py_trees.common.Status.SUCCESS, py_trees.common.Status.FAILURE)
@@ -351,6 +355,7 @@ def run_tree(spec: TreeSpec, world: Any, *, max_ticks: int = 1000, clock: TickCl
             break
     else:
         tree.root.stop(py_trees.common.Status.INVALID)  # preempt: running jobs are cancelled
+    recorder.finish(tree.root)
     leaves = _in_tree_order(tree.root)
     try:
         last = py_trees.blackboard.Blackboard.get(LAST_FAILURE_KEY)
@@ -360,7 +365,8 @@ def run_tree(spec: TreeSpec, world: Any, *, max_ticks: int = 1000, clock: TickCl
     return RunReport(tree=spec.name, status=status, ticks=ticks, max_ticks=max_ticks, leaves=leaves,
                      last_failure=dict(last) if isinstance(last, Mapping) else None,
                      world=type(world).__name__.replace("World", "").lower() or "world",
-                     seed=getattr(world, "seed", None), source=source, world_state=state)
+                     seed=getattr(world, "seed", None), source=source, world_state=state,
+                     timeline=recorder.to_json())
 
 
 def _preorder(root: Any) -> list[Any]:

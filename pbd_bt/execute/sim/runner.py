@@ -99,6 +99,8 @@ class ExecutionReport:
     world: str = "sim"
     #: objects of the tree the scene lacks -> the binding that stood in (re-grounding)
     substitutions: dict[str, Any] = field(default_factory=dict)
+    #: per-tick node statuses with simulated time (:mod:`pbd_bt.execute.timeline`), for the viewer
+    timeline: dict[str, Any] = field(default_factory=dict)
 
     @property
     def succeeded(self) -> bool:
@@ -253,6 +255,8 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
             bt = obj if _is_tree(obj) else py_trees.trees.BehaviourTree(obj)
             name = bt.root.name
         bt.setup(world=world, clock=world.clock)
+        from pbd_bt.execute.timeline import TimelineRecorder
+        recorder = TimelineRecorder(clock=world.clock).attach(bt)
         root = bt.root
         terminal = (py_trees.common.Status.SUCCESS, py_trees.common.Status.FAILURE)
         n_leaves = sum(1 for b in root.iterate() if not getattr(b, "children", []))
@@ -273,6 +277,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
                 break
         if status in ("out_of_ticks", "out_of_time"):
             root.stop(py_trees.common.Status.INVALID)
+        recorder.finish(root)
         wall = time.perf_counter() - t_loop
         world.close()
     except BaseException:
@@ -300,7 +305,8 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
         transit_executed_s=round(world.transit_executed_s, 6), transit_optimum_s=round(world.transit_optimum_s, 6),
         duration_ratio=round(ratio, 6) if ratio is not None else None, limits=world.limits.to_dict(),
         world_state=dict(world.state(), **({"fault": fault_log.to_json()} if fault_log else {})),
-        source=source, video=str(video) if video else None, substitutions=substitutions)
+        source=source, video=str(video) if video else None, substitutions=substitutions,
+        timeline=recorder.to_json())
 
 
 def run_tree_file(tree_path: str | Path, scene_path: str | Path, seed: int = 0,
