@@ -12,6 +12,8 @@ need_apt=()
 command -v java >/dev/null 2>&1 || need_apt+=(default-jre-headless)
 # graphviz draws trees (pbd-bt show --png).
 command -v dot >/dev/null 2>&1 || need_apt+=(graphviz)
+# WordNet 3.0's noun hierarchy maps free-text object names to ontology classes (pbd_bt/knowledge/names.py).
+[ -f /usr/share/wordnet/data.noun ] || need_apt+=(wordnet-base)
 if [ ${#need_apt[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
   echo "[setup] installing system packages: ${need_apt[*]}"
