@@ -1,7 +1,9 @@
 """``pbd-bt`` command line. Sub-commands live in :mod:`pbd_bt.commands` (one module per group).
 
 Exit codes: 0 success, 1 the command ran but its result is negative (e.g. a failed run),
-2 bad input or usage (a clear message on stderr, no output file written).
+2 bad input or usage (a clear message on stderr, no output file written; argument values are
+checked when parsed, see :mod:`pbd_bt.cliargs`), 128+N terminated by signal N (SIGTERM, SIGHUP;
+temporary files removed). What is guaranteed for bad input: ``docs/input-safety.md``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pbd_bt.fileio import Terminated, install_signal_cleanup
+    install_signal_cleanup()  # SIGTERM/SIGHUP unwind the writers: no temporary file is left
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -38,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         rc = args.func(args)
+    except Terminated as exc:
+        print(f"pbd-bt {args.command}: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     except PbdBtError as exc:
         print(f"pbd-bt {args.command}: error: {exc}", file=sys.stderr)
         return 2
