@@ -225,6 +225,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(report.summary())
         if args.output:
             print(f"wrote {args.output}")
+            _write_picture(report, args.output)
         return 0 if report.succeeded else 1
     if args.video or args.remove:
         raise InputError("--video and --remove need a simulation run (--scene)")
@@ -248,7 +249,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.output:
         report.write(args.output)
         print(f"wrote {args.output}")
+        _write_picture(report, args.output)
     return 0 if report.succeeded else 1
+
+
+def _write_picture(report: Any, report_path: str) -> None:
+    """Beside every written report: the tree with each node's final status and counts."""
+    from pbd_bt.view.picture import write_beside
+
+    print(f"wrote {write_beside(report.to_json(), report_path)}")
 
 
 def cmd_skills(args: argparse.Namespace) -> int:
