@@ -12,6 +12,8 @@ need_apt=()
 command -v java >/dev/null 2>&1 || need_apt+=(default-jre-headless)
 # graphviz draws trees (pbd-bt show --png).
 command -v dot >/dev/null 2>&1 || need_apt+=(graphviz)
+# a real headless browser checks the run viewer's HTML (pbd-bt view; tests/test_view.py).
+command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
 # WordNet 3.0's noun hierarchy maps free-text object names to ontology classes (pbd_bt/knowledge/names.py).
 [ -f /usr/share/wordnet/data.noun ] || need_apt+=(wordnet-base)
 if [ ${#need_apt[@]} -gt 0 ]; then
@@ -36,7 +38,7 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 PIP=("$VENV/bin/python" -m pip --disable-pip-version-check -q)
 echo "[setup] installing pbd-bt and its dependencies (constraints.txt caps numpy<2 for mplib)"
-"${PIP[@]}" install -c constraints.txt -e ".[dev,sim,perception]"
+"${PIP[@]}" install -c constraints.txt -e ".[dev,sim,perception,ray]"
 # cv2 trap: sapien pulls opencv-python, mediapipe opencv-contrib-python; both write cv2/.
 # Reinstall contrib last, at the same version, so cv2 has all its functions.
 "${PIP[@]}" install -c constraints.txt --no-deps --force-reinstall "opencv-contrib-python==4.11.0.86"
