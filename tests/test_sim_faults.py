@@ -76,11 +76,12 @@ def _lay_down(w, name, yaw_deg, axis):
 def test_grasp_a_can_lying_on_its_side_from_its_actual_pose(yaw_deg, axis, kind):
     import math
 
-    from pbd_bt.execute.sim.world import SimWorld, _tilt
+    from pbd_bt.execute.sim.jobs.base import tilt_of
+    from pbd_bt.execute.sim.world import SimWorld
     from pbd_bt.execute.world import JobStatus
     w = SimWorld(SCENE, 0)
     _lay_down(w, "watering_can", yaw_deg, axis)
-    assert math.degrees(_tilt(w.env.object_pose("watering_can").q)) > 80
+    assert math.degrees(tilt_of(w.env.object_pose("watering_can").q)) > 80
     job = w.start("grasp", {"object": "watering_can"})
     for _ in range(5000):
         res = job.poll()
@@ -89,18 +90,18 @@ def test_grasp_a_can_lying_on_its_side_from_its_actual_pose(yaw_deg, axis, kind)
     assert res.status is JobStatus.SUCCESS, res.message
     assert w.held == "watering_can" and res.metrics["grasp_kind"] == kind
     assert res.metrics["uprighted_from_deg"] > 80                  # picked up lying ...
-    assert math.degrees(_tilt(w.env.object_pose("watering_can").q)) < 5   # ... and held upright
+    assert math.degrees(tilt_of(w.env.object_pose("watering_can").q)) < 5   # ... and held upright
 
 
 def test_upright_objects_keep_their_grasp_candidates():
     import numpy as np
 
     from pbd_bt.execute.sim.geometry import Pose, make_geometry, yaw_quat
-    from pbd_bt.execute.sim.world import _upright_grasp_candidates, grasp_candidates
+    from pbd_bt.execute.sim.jobs.grasp import grasp_candidates, upright_grasp_candidates
     g = make_geometry("watering_can", {"radius": 0.05, "height": 0.15, "handle": 0.035})
     pose = Pose.from_pq([0.02, 0.17, 0.0], yaw_quat(0.3))
     base = np.array([-0.615, 0.0])
-    a, b = grasp_candidates(g, pose, base), _upright_grasp_candidates(g, pose, base)
+    a, b = grasp_candidates(g, pose, base), upright_grasp_candidates(g, pose, base)
     assert [(c.kind, c.tcp, c.cost, c.opening) for c in a] == [(c.kind, c.tcp, c.cost, c.opening) for c in b]
 
 

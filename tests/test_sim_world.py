@@ -171,7 +171,7 @@ def test_pour_poses_of_a_tall_bottle_clear_the_table_and_the_bowl():
 
     from pbd_bt.execute.sim.geometry import Pose, make_geometry
     from pbd_bt.execute.sim.pouring import WALL_CLEARANCE, drain_tilt, hull_points, pour_poses
-    from pbd_bt.execute.sim.world import gripper_points
+    from pbd_bt.execute.sim.jobs.base import gripper_points
 
     bottle = make_geometry("bottle", {"radius": 0.034, "height": 0.20, "neck_radius": 0.024, "neck": 0.035})
     bowl = make_geometry("bowl", {"radius": 0.085, "height": 0.065})

@@ -13,7 +13,10 @@ Modules, in the order data flows:
 * :mod:`~pbd_bt.execute.sim.planner` -- mplib IK and collision checks, collision-free joint paths.
 * :mod:`~pbd_bt.execute.sim.timing` -- TOPP-RA under the Panda's limits (and mplib's default timing).
 * :mod:`~pbd_bt.execute.sim.pouring` -- the tilt about the lip; counting particles.
-* :mod:`~pbd_bt.execute.sim.world` -- :class:`SimWorld`, the :class:`pbd_bt.execute.world.World` for skills.
+* :mod:`~pbd_bt.execute.sim.world` -- :class:`SimWorld`, the :class:`pbd_bt.execute.world.World` for skills;
+  it dispatches each skill to its sim job.
+* :mod:`~pbd_bt.execute.sim.jobs` -- the sim jobs, one module per skill (grasp, place, pour), registered by
+  name (``@register_sim_job``, entry-point group ``pbd_bt.sim_jobs``); the job base and motion primitives.
 * :mod:`~pbd_bt.execute.sim.runner` -- :func:`run_tree_in_sim`, :class:`ExecutionReport`, seeds sweeps.
 * :mod:`~pbd_bt.execute.sim.video` / :mod:`~pbd_bt.execute.sim.vulkan` -- mp4 rendering (needs Vulkan).
 * :mod:`~pbd_bt.execute.sim.bench` -- real-time factor, planning times, TOPP-RA vs mplib timing.

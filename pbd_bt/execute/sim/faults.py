@@ -108,12 +108,12 @@ def _landing(world: Any, obj: str) -> str:
     tilted or upright (on the table)."""
     import math
 
-    from pbd_bt.execute.sim.world import _tilt, object_outside_table
+    from pbd_bt.execute.sim.jobs.base import object_outside_table, tilt_of
     if object_outside_table(world, obj):
         return "off the table"
     o = world.env.objects[obj]
     p = o.pose()
-    tilt = math.degrees(_tilt(p.q))
+    tilt = math.degrees(tilt_of(p.q))
     if tilt > 60.0:
         return "on its side"
     lo, hi = o.geometry.local_aabb()

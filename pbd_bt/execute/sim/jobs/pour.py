@@ -1,0 +1,284 @@
+"""The ``pour`` skill in the simulator: tilt the held container about its lip over the target, count particles."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from pbd_bt.execute.world import FailureReason, JobResult
+from pbd_bt.execute.sim.geometry import quat_to_mat
+from pbd_bt.execute.sim.jobs.base import DEBUG, JobFailed, SimJob, gripper_points, yaw_of
+from pbd_bt.execute.sim.jobs.registry import register_sim_job
+from pbd_bt.execute.sim.pouring import POUR_MARGIN, count_inside, drain_tilt, pour_poses
+
+#: Most seconds a pour holds its tilt past ``duration`` while particles still leave the source.
+POUR_EXTRA_S = 4.0
+#: Steepest tilt a pour uses (a bottle is turned nearly upside down to empty it).
+MAX_POUR_TILT = math.radians(165.0)
+
+
+@register_sim_job("pour")
+class PourJob(SimJob):
+    """Pour the held ``object``'s particles into ``target`` (params: object, target, tilt_angle
+    (deg, default 110), duration (s held at full tilt, default 1.5), pour_height (m, the lip's
+    height above the target's rim, default and minimum 0.03), hand, threshold).
+
+    Phases: plan (a side of the target and a lip direction with IK along the whole tilt), move
+    (to upright above the target), tilt (about the lip, the lip coming down as the tilt grows,
+    but never so low that the source's hull or the hand holding it comes within reach of the
+    table or the target's rim: :func:`pbd_bt.execute.sim.pouring.pour_poses`), hold (``duration``, then
+    on while particles still leave the source, up to :data:`POUR_EXTRA_S`), untilt, settle.
+    A necked source (a bottle) is tilted at least as far as it takes to empty it
+    (:func:`pbd_bt.execute.sim.pouring.drain_tilt`, 7 deg more by preference) whatever ``tilt_angle``
+    asks. Success: at least ``threshold`` (default the world's, 0.6) of the particles that were
+    in the source end inside the target; else SPILLED.
+    """
+
+    def run(self):
+        w = self.world
+        env = self.env
+        src = self.params.get("object") or w.held
+        if src is None:
+            raise JobFailed(FailureReason.PRECONDITION, "pour: the gripper holds nothing")
+        src = str(src)
+        if src not in env.objects:
+            raise JobFailed(FailureReason.OBJECT_MISSING, f"pour: no object {src!r} in the scene")
+        dst = self.object_param("target")
+        assert dst is not None
+        if w.held != src:
+            raise JobFailed(FailureReason.PRECONDITION, f"pour {src}: not holding it (holding {w.held})")
+        if dst == src:
+            raise JobFailed(FailureReason.PRECONDITION, "pour: source and target are the same object")
+        so, do = env.objects[src], env.objects[dst]
+        if so.geometry.interior is None:
+            raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is not a container")
+        if do.geometry.interior is None:
+            raise JobFailed(FailureReason.PRECONDITION, f"pour: {dst} cannot receive (not a container)")
+        tilt = math.radians(float(self.params.get("tilt_angle", 110.0)))
+        # A narrow-necked container (a bottle) only empties past its shoulder's slope.
+        # PhysX averages the two materials' friction coefficients.
+        mu = 0.5 * (so.spec.friction + so.spec.contents.friction) if so.spec.contents is not None else 0.0
+        # Least tilt that drains it, and 7 deg more by preference (the particles jam less).
+        tilt_min = min(drain_tilt(so.geometry, mu), MAX_POUR_TILT)
+        tilt_pref = min(tilt_min + math.radians(7), MAX_POUR_TILT) if tilt_min > 0 else 0.0
+        tilt = float(np.clip(max(tilt, tilt_pref), math.radians(20), max(math.radians(150), tilt_pref)))
+        hold = float(self.params.get("duration", 1.5))
+        hold = float(np.clip(hold, 0.0, 20.0))
+        threshold = float(self.params.get("threshold", w.pour_threshold))
+        # pour_height: the lip's height above the target's rim (m), at least POUR_MARGIN.
+        lip_h = float(np.clip(float(self.params.get("pour_height", POUR_MARGIN)), POUR_MARGIN, 0.20))
+        pts = env.particle_positions(src)
+        in_src = count_inside(pts, so.geometry, so.pose())
+        n0 = int(in_src.sum())
+        if n0 == 0:
+            raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is empty")
+        self.phase = "plan"
+        w.sync_planner()
+        g_in_tcp = w.grasp_in_tcp
+        assert g_in_tcp is not None
+        dpose = do.pose()
+        spose = so.pose()
+        base = np.asarray(env.base_pose.p[:2])
+        c = np.asarray(dpose.p[:2])
+        # Sides of the target to pour from: toward the source's current place, the robot, and between.
+        a_src = math.atan2(spose.p[1] - c[1], spose.p[0] - c[0])
+        a_rob = math.atan2(base[1] - c[1], base[0] - c[0])
+        angles = []
+        for a in (a_src, a_rob, (a_src + a_rob) / 2 if abs(a_src - a_rob) < math.pi else a_src + math.pi / 4):
+            for da in (0.0, 0.5, -0.5, 1.0, -1.0):
+                angles.append(a + da)
+        # ... and, last, every side of the target (a ring, 30 deg apart).
+        angles += [a_src + math.pi + k * math.pi / 6 for k in range(12)]
+        # Lip directions in the source's frame, best first. The lip must be away from the hand:
+        # a Panda hand is 20 cm long along its finger-closing axis, so pouring over a wall a
+        # finger holds sends the stream onto the hand. Side grasp: the wall opposite the palm;
+        # handle: the front; from above (rim, top): the wall opposite the one held.
+        R_obj_tcp = quat_to_mat(g_in_tcp.q).T  # TCP frame -> object frame
+        y_in_obj = R_obj_tcp @ np.array([0.0, 1.0, 0.0])
+        z_in_obj = R_obj_tcp @ np.array([0.0, 0.0, 1.0])
+        tcp_in_obj = np.asarray(g_in_tcp.inv().p)
+
+        def horiz(v: np.ndarray) -> np.ndarray | None:
+            v = np.array([v[0], v[1], 0.0])
+            n = np.linalg.norm(v)
+            return v / n if n > 0.3 * np.linalg.norm(v[:3]) + 1e-9 and n > 1e-6 else None
+
+        kind = w.grasp_kind
+        raw: list[np.ndarray | None]
+        def between(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None or b is None else horiz(a + b)
+
+        if kind == "handle":
+            fx, sy = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            raw = [fx, between(fx, sy), between(fx, -sy), sy, -sy]
+        elif kind == "side":
+            fz, sy = horiz(z_in_obj), horiz(y_in_obj)
+            raw = [fz, between(fz, sy), None if sy is None else between(fz, -sy), sy,
+                   None if sy is None else -sy]
+            # Held far below the rim (a tall bottle), the fingers are nowhere near the stream:
+            # pouring over a finger's side is a roll of the wrist (the last joint), as people
+            # pour from a bottle, and often the only tilt the wrist can make.
+            if so.geometry.interior.z1 - float(tcp_in_obj[2]) > 0.09 and sy is not None:
+                raw = [fz, sy, -sy, between(fz, sy), between(fz, -sy)]
+        else:
+            away = horiz(-tcp_in_obj) if np.linalg.norm(tcp_in_obj[:2]) > 0.01 else None
+            perp = horiz(np.cross([0.0, 0.0, 1.0], y_in_obj))
+            raw = [away, between(away, perp), None if perp is None else between(away, -perp), perp,
+                   None if perp is None else -perp]
+        dirs = [d for d in raw if d is not None]
+        if so.geometry.interior.shape == "box":
+            # A box pours over the middle of a wall, never over a corner: snap to the wall normals.
+            snapped: list[np.ndarray] = []
+            for d in dirs:
+                k = int(np.argmax(np.abs(d[:2])))
+                v = np.zeros(3)
+                v[k] = math.copysign(1.0, d[k])
+                if not any(np.allclose(v, u) for u in snapped):
+                    snapped.append(v)
+            dirs = snapped
+        pl = w.planner
+        q_now = self.arm_q()
+        tcp_now = env.tcp_pose()
+        yaw_now = yaw_of(spose.q)
+        # Cheapest first: little yaw change of the source (the wrist turns less), then close to
+        # the side the source comes from.
+        # If the asked tilt is out of the wrist's reach, a steeper one pours as well; a slightly
+        # smaller one is the last resort (near 90 deg particles rest on the nearly level wall).
+        # A necked source: a steeper tilt, else the least one that still drains it.
+        alt = (tilt + math.radians(15), tilt - math.radians(8)) if tilt_min == 0.0 else \
+            (min(tilt + math.radians(8), MAX_POUR_TILT), tilt_min)
+        tilts = [tilt]
+        for t in alt:
+            if max(math.radians(100), tilt_min - 1e-6) <= t <= max(math.radians(150), tilt_pref) \
+                    and all(abs(t - u) > 1e-6 for u in tilts):
+                tilts.append(t)
+        # The hand moves with the source: its fingers and palm must clear the table and the
+        # target's rim as well while the source tilts.
+        hand_pts = gripper_points(g_in_tcp, float(np.sum(env.qpos()[7:])))
+        cands = []
+        for j, th in enumerate(tilts):
+            batch = []
+            for i, dl in enumerate(dirs):
+                for k, a in enumerate(angles):
+                    geo = pour_poses(so.geometry, spose, do.geometry, dpose, dl, a, th, lip_above_rim=lip_h,
+                                     carried_points=hand_pts)
+                    dyaw = abs((yaw_of(geo.poses[0].q) - yaw_now + math.pi) % (2 * math.pi) - math.pi)
+                    ring = 0.5 if k >= 15 else 0.0
+                    batch.append((dyaw + 0.05 * (k % 5) + 0.5 * i + ring, th, geo))
+            batch.sort(key=lambda c: c[0])
+            cands += batch[: 90 if j == 0 else 30]
+        chosen = None
+        n_ik = 0
+        stats = {"no_ik": 0, "no_carry": 0, "no_tilt": 0}
+        # Quick pass over every candidate (no RRT in the carrying plans), then a thorough one
+        # over the best few whose tilt was feasible.
+        tilt_ok: list[tuple[float, Any]] = []
+        for _, th, geo in cands + [(None, None, None)]:
+            if geo is None:
+                if chosen is not None or not tilt_ok:
+                    break
+                for th2, geo2, tp2 in tilt_ok[:4]:
+                    segs, _ = self.carry_plan(q_now, tcp_now, tp2[0], q_goal=tp2[1][0], thorough=True)
+                    if segs is not None:
+                        chosen = (geo2, segs, tp2[1][1:])
+                        tilt = th2
+                        break
+                break
+            tcp_poses = [p * g_in_tcp.inv() for p in geo.poses]
+            q_up, why = self.timed_plan(pl.ik, tcp_poses[0], q_now, restarts=6)
+            if q_up is None:
+                stats["no_ik"] += 1
+                continue
+            n_ik += 1
+            # The tilt path: forward from the upright pose (IK branch nearest the arm now), else
+            # backward from the fully tilted pose solved with the most joint room (the wrist's
+            # limits usually bind at the end of the tilt), which fixes the upright configuration.
+            tilt_path = None
+            why_fwd = why = ""
+            path, why = self.timed_plan(pl.cartesian_path, q_up, tcp_poses[1:], max_jump=0.35)
+            if path is not None:
+                tilt_path = np.vstack([q_up, path])
+            else:
+                ups, _ = self.timed_plan(pl.ik, tcp_poses[0], q_up, restarts=10, return_all=True)
+                for qu in list(ups or [])[:3]:
+                    if np.max(np.abs(qu - q_up)) < 0.05:
+                        continue
+                    path, why = self.timed_plan(pl.cartesian_path, qu, tcp_poses[1:], max_jump=0.35)
+                    if path is not None:
+                        tilt_path = np.vstack([qu, path])
+                        break
+            why_fwd = why
+            if tilt_path is None:
+                ends, _ = self.timed_plan(pl.ik, tcp_poses[-1], q_up, restarts=12, prefer_room=True,
+                                           return_all=True)
+                for qe in list(ends or [])[:3]:
+                    rev, why = self.timed_plan(pl.cartesian_path, qe, tcp_poses[-2::-1], max_jump=0.35)
+                    if rev is not None:
+                        tilt_path = np.vstack([qe, rev])[::-1].copy()
+                        break
+            if tilt_path is None:
+                stats["no_tilt"] += 1
+                if DEBUG:
+                    print("pour candidate: tilt failed", why_fwd, why, np.round(geo.direction, 2),
+                          round(math.degrees(th)))
+                continue
+            segs, why_carry = self.carry_plan(q_now, tcp_now, tcp_poses[0], q_goal=tilt_path[0], thorough=False)
+            if DEBUG and segs is None:
+                print("pour candidate: carry failed", why_carry, np.round(geo.direction, 2))
+            if segs is None:
+                stats["no_carry"] += 1
+                tilt_ok.append((th, geo, (tcp_poses[0], tilt_path)))
+                continue
+            chosen = (geo, segs, tilt_path[1:])
+            tilt = th
+            break
+        if chosen is None:
+            reason = FailureReason.NO_PATH if n_ik else FailureReason.NO_IK
+            raise JobFailed(reason, f"pour {src} into {dst}: no reachable pouring pose (of {len(cands)} "
+                                f"candidates: {stats['no_ik']} without IK upright, {stats['no_carry']} without an "
+                                f"upright carrying path, {stats['no_tilt']} without a tilt path)")
+        geo, segs, tilt_path = chosen
+        self.metrics.setdefault("planner", []).append("carry" if len(segs) == 1 else "carry-via")
+        self.phase = "move"
+        for seg in segs:
+            yield from self.follow(self.time_path(seg))
+        self.phase = "tilt"
+        # Tilt no faster than ~90 deg/s, so the stream stays a stream.
+        t_tilt = max(0.8, math.degrees(tilt) / 90.0)
+        tp = self.time_path(tilt_path, stretch_to=t_tilt)
+        yield from self.follow(tp, transit=False)
+        self.phase = "hold"
+        yield from self.wait(hold)
+        # Keep pouring while the stream still runs (a narrow neck lets particles out one by
+        # one), up to POUR_EXTRA_S more: stop once nothing left the source for 0.5 s.
+        t_extra = 0.0
+        left = int(count_inside(env.particle_positions(src), so.geometry, so.pose()).sum())
+        quiet = 0.0
+        while left > 0 and t_extra < POUR_EXTRA_S and quiet < 0.5:
+            yield from self.wait(0.25)
+            t_extra += 0.25
+            now = int(count_inside(env.particle_positions(src), so.geometry, so.pose()).sum())
+            quiet = 0.0 if now < left else quiet + 0.25
+            left = now
+        self.metrics["hold_extra_s"] = round(t_extra, 3)
+        self.phase = "untilt"
+        back = tilt_path[::-1].copy()
+        yield from self.follow(self.time_path(back, stretch_to=0.6 * t_tilt), transit=False)
+        self.phase = "settle"
+        yield from self.wait(0.6)
+        pts = env.particle_positions(src)
+        in_dst = count_inside(pts, do.geometry, do.pose())
+        in_src = count_inside(pts, so.geometry, so.pose())
+        moved = int(in_dst.sum())
+        frac = moved / max(n0, 1)
+        self.metrics.update(particles_transferred=moved, particles_in_source_before=n0,
+                            particles_left_in_source=int(in_src.sum()),
+                            particles_spilled=int(len(pts) - in_dst.sum() - in_src.sum()),
+                            transfer_fraction=round(frac, 4), tilt_deg=round(math.degrees(tilt), 2))
+        if frac < threshold:
+            raise JobFailed(FailureReason.SPILLED, f"pour {src} into {dst}: only {moved}/{n0} particles "
+                                               f"({frac:.0%}) reached {dst}, need {threshold:.0%}")
+        return JobResult.success(f"poured {moved}/{n0} particles of {src} into {dst}")
+
