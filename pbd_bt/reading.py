@@ -76,9 +76,8 @@ _CONTROL = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]")
 
 
 def printable(value: Any, limit: int = 80) -> str:
-    """``repr``-like text of a value for messages: control characters escaped, long values cut."""
-    text = value if isinstance(value, str) else repr(value)
-    text = text.encode("unicode_escape").decode("ascii") if _CONTROL.search(text) or not text.isprintable() else text
+    """``repr`` of a value for messages (strings quoted, control characters escaped), long values cut."""
+    text = repr(value)  # quotes strings and escapes control and non-printable characters
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -284,13 +283,13 @@ class BoundedLoader(_BaseLoader):  # type: ignore[misc, valid-type]
             ev = self.get_event()
             line = ev.start_mark.line + 1 if ev.start_mark is not None else None
             if isinstance(ev, yaml.AliasEvent):
-                raise InputError(f"YAML alias *{printable(ev.anchor)} is not allowed (files are data; "
+                raise InputError(f"YAML alias *{printable(ev.anchor)[1:-1]} is not allowed (files are data; "
                                  "aliases could expand without bound)", path=path, line=line,
                                  expected="plain YAML without anchors and aliases")
             if isinstance(ev, yaml.NodeEvent):
                 nodes += 1
                 if ev.anchor is not None:
-                    raise InputError(f"YAML anchor &{printable(ev.anchor)} is not allowed", path=path,
+                    raise InputError(f"YAML anchor &{printable(ev.anchor)[1:-1]} is not allowed", path=path,
                                      line=line, expected="plain YAML without anchors and aliases")
                 tag = getattr(ev, "tag", None)
                 if tag not in _EXPLICIT_OK:
@@ -445,7 +444,7 @@ def _short(err: Any, got: str) -> str:
         return printable(err.message, 120)
     if v == "additionalProperties":
         extra = sorted(set(err.instance) - set(err.schema.get("properties", {})))
-        return f"unknown key(s) {', '.join(printable(k, 40) for k in extra[:5])}"
+        return f"unknown keys [{', '.join(printable(k, 40) for k in extra[:5])}]"
     return f"got {got}"
 
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from pbd_bt.errors import InputError
 from pbd_bt.fileio import write_json_atomic
+from pbd_bt.reading import MAX_FRAME_INDEX, MAX_FRAMES
 
 FORMAT = "pbd_bt.demo/1"
 HAND_NAMES = ("left", "right")
@@ -225,75 +226,126 @@ def _check_array(a: np.ndarray, shape: tuple[int, int], what: str, demo: Demonst
 
 def _array(rows: Any, width: int, what: str, path: str, frames: np.ndarray) -> np.ndarray:
     if not isinstance(rows, list) or len(rows) != len(frames):
-        raise InputError(f"{what} must be a list of {len(frames)} rows (one per frame)", path=path)
+        got = f"{len(rows)} rows" if isinstance(rows, list) else _printable(rows)
+        raise InputError(f"{what}: got {got}", path=path, expected=f"a list of {len(frames)} rows (one per frame)")
     out = np.full((len(rows), width), np.nan)
     for i, r in enumerate(rows):
         if r is None:
             continue
         if (not isinstance(r, list) or len(r) != width
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in r)):
-            raise InputError(f"{what}: bad row {r!r}", path=path, frame=int(frames[i]),
+            raise InputError(f"{what}[{i}]: got {_printable(r)}", path=path, frame=int(frames[i]),
                              expected=f"null or a list of {width} numbers")
         out[i] = r
     return out
 
 
+_NAME = {"type": "string", "pattern": "^[^\\x00-\\x1f\\x7f]{1,128}$",
+         "description": "a name of 1..128 characters without control characters"}
+_ROWS = {"type": "array", "description": "a list with one row (a list of numbers, or null) per frame"}
+#: JSON Schema of ``pbd_bt.demo/1`` (structure; the per-frame rows are checked with numpy).
+SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "type": "object",
+    "required": ["format", "dim", "frames", "fps"],
+    "additionalProperties": False,
+    "properties": {
+        "format": {"const": FORMAT},
+        "source": {"type": ["string", "null"], "maxLength": 4096},
+        "fps": {"type": "number", "exclusiveMinimum": 0, "maximum": 1000,
+                "description": "frames per second, a number in (0, 1000]"},
+        "dim": {"type": "integer", "enum": [2, 3]},
+        "units": {"enum": ["px", "m"]},
+        "up": {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 3},
+        "frames": {"type": "array", "minItems": 1, "maxItems": MAX_FRAMES,
+                   "items": {"type": "integer", "minimum": 0, "maximum": MAX_FRAME_INDEX,
+                             "description": f"an integer frame index 0..{MAX_FRAME_INDEX}"}},
+        "image_size": {"type": ["array", "null"], "minItems": 2, "maxItems": 2,
+                       "items": {"type": "integer", "minimum": 1, "maximum": 100_000,
+                                 "description": "[width, height] in px, integers 1..100000"}},
+        "table": {"type": ["array", "null"], "minItems": 4, "maxItems": 6, "items": {"type": "number"}},
+        "hands": {"type": ["object", "null"], "propertyNames": _NAME,
+                  "additionalProperties": {
+                      "type": "object", "required": ["position"], "additionalProperties": False,
+                      "properties": {"position": _ROWS, "box": {**_ROWS, "type": ["array", "null"]},
+                                     "roll": {**_ROWS, "type": ["array", "null"]}}}},
+        "objects": {"type": ["object", "null"], "propertyNames": _NAME,
+                    "additionalProperties": {
+                        "type": "object", "required": ["label", "box"], "additionalProperties": False,
+                        "properties": {"label": _NAME, "box": _ROWS,
+                                       "score": {**_ROWS, "type": ["array", "null"]}}}},
+        "meta": {"type": ["object", "null"]},
+    },
+}
+
+
 def demo_from_json(data: Any, path: str = "<memory>") -> Demonstration:
-    """Build a :class:`Demonstration` from parsed ``pbd_bt.demo/1`` JSON, validating every field."""
+    """Build a :class:`Demonstration` from parsed ``pbd_bt.demo/1`` JSON, validating every field
+    (:data:`SCHEMA`, then the per-frame rows); errors name ``path`` (the file given, not the
+    ``source`` it was made from), the field and the frame."""
+    from pbd_bt.reading import validate_schema
     if not isinstance(data, dict):
-        raise InputError("top level must be a JSON object", path=path)
+        raise InputError("top level must be a JSON object", path=path, expected=f"a {FORMAT} object")
     if data.get("format") != FORMAT:
-        raise InputError(f"format is {data.get('format')!r}", path=path, expected=f"'{FORMAT}'")
-    known = {"format", "source", "fps", "dim", "units", "up", "frames", "image_size", "table",
-             "hands", "objects", "meta"}
-    unknown = set(data) - known
-    if unknown:
-        raise InputError(f"unknown keys {sorted(unknown)}", path=path, expected=f"only {sorted(known)}")
-    try:
-        dim = int(data["dim"])
-        frames = np.asarray(data["frames"], dtype=int)
-        fps = float(data["fps"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"missing or invalid field: {exc}", path=path,
-                         expected="dim, frames, fps") from None
+        raise InputError(f"format is {_printable(data.get('format'))}", path=path, expected=f"'{FORMAT}'")
+    validate_schema(data, SCHEMA, path)
+    dim = int(data["dim"])
+    frames = np.asarray([int(f) for f in data["frames"]], dtype=np.int64)
+    fps = float(data["fps"])
+    up = data.get("up")
+    if up is not None and len(up) != dim:
+        raise InputError(f"up: got {len(up)} numbers", path=path, expected=f"a {dim}-vector (dim is {dim})")
+    table = data.get("table")
+    if table is not None and len(table) != 2 * dim:
+        raise InputError(f"table: got {len(table)} numbers", path=path, expected=f"{2 * dim} numbers (dim is {dim})")
     hands = {}
     for name, h in (data.get("hands") or {}).items():
-        if not isinstance(h, dict):
-            raise InputError(f"hand {name!r} must be an object", path=path)
-        pos = _array(h.get("position"), dim, f"hand {name!r} position", path, frames)
+        pos = _array(h.get("position"), dim, f"hands.{name}.position", path, frames)
         box = h.get("box")
         roll = h.get("roll")
         hands[name] = HandTrack(name, pos, None if box is None else
-                                _array(box, 2 * dim, f"hand {name!r} box", path, frames),
+                                _array(box, 2 * dim, f"hands.{name}.box", path, frames),
                                 None if roll is None else
-                                _array([[x] if x is not None else None for x in roll] if isinstance(roll, list)
-                                       else roll, 1, f"hand {name!r} roll", path, frames)[:, 0])
+                                _array([[x] if x is not None else None for x in roll],
+                                       1, f"hands.{name}.roll", path, frames)[:, 0])
     objects = {}
     for inst, o in (data.get("objects") or {}).items():
-        if not isinstance(o, dict) or not isinstance(o.get("label"), str):
-            raise InputError(f"object {inst!r} needs a string 'label'", path=path)
-        box = _array(o.get("box"), 2 * dim, f"object {inst!r} box", path, frames)
+        box = _array(o.get("box"), 2 * dim, f"objects.{inst}.box", path, frames)
         score = o.get("score")
         sc = None
         if score is not None:
             sc = _array([[s] if s is not None else None for s in score], 1,
-                        f"object {inst!r} score", path, frames)[:, 0]
+                        f"objects.{inst}.score", path, frames)[:, 0]
+            bad = np.isfinite(sc) & ((sc < 0) | (sc > 1))
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise InputError(f"objects.{inst}.score: got {sc[i]:g}", path=path, frame=int(frames[i]),
+                                 expected="a detection score in 0..1 or null")
         objects[inst] = ObjectTrack(inst, o["label"], box, sc)
-    table = data.get("table")
-    return Demonstration(
-        source=str(data.get("source") or path), fps=fps, frames=frames, dim=dim,
-        units=str(data.get("units", "px" if dim == 2 else "m")),
-        up=tuple(float(x) for x in (data.get("up") or ((0.0, -1.0) if dim == 2 else (0.0, -1.0, 0.0)))),
-        hands=hands, objects=objects,
-        table=None if table is None else np.asarray(table, dtype=float),
-        image_size=tuple(data["image_size"]) if data.get("image_size") else None,
-        meta=dict(data.get("meta") or {}),
-    )
+    source = data.get("source") or path
+    try:
+        return Demonstration(
+            source=str(source), fps=fps, frames=frames, dim=dim,
+            units=str(data.get("units", "px" if dim == 2 else "m")),
+            up=tuple(float(x) for x in (up or ((0.0, -1.0) if dim == 2 else (0.0, -1.0, 0.0)))),
+            hands=hands, objects=objects,
+            table=None if table is None else np.asarray(table, dtype=float),
+            image_size=tuple(int(x) for x in data["image_size"]) if data.get("image_size") else None,
+            meta=dict(data.get("meta") or {}),
+        )
+    except InputError as exc:  # validate() names the demonstration's source: name the file read
+        raise InputError(exc.bare_message, path=path, line=exc.line, frame=exc.frame,
+                         expected=exc.expected) from None
+
+
+def _printable(v: Any) -> str:
+    from pbd_bt.reading import printable
+    return printable(v)
 
 
 def load_demo(path: str | Path) -> Demonstration:
     """Read a ``*.demo.json`` file; errors name the file (and line for JSON syntax errors)."""
-    from pbd_bt.fileio import read_json
+    from pbd_bt.reading import read_json
     p = Path(path)
-    data = read_json(p, expected=f"{FORMAT} JSON")
+    data = read_json(p, what="demonstration file", expected=f"{FORMAT} JSON")
     return demo_from_json(data, str(p))
