@@ -77,8 +77,25 @@ def actions_from_json(data: Any, path: str = "<memory>") -> ActionSequence:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise InputError(f"format is {got!r}", path=path, expected=f"'{FORMAT}'")
+    from pbd_bt.reading import MAX_FRAME_INDEX, check_number, printable
+    if not isinstance(data.get("actions", []), list) or not isinstance(data.get("activities", []), list):
+        raise InputError("actions and activities must be lists", path=path)
+    fps = float(check_number(data.get("fps", 30.0), "fps", path, lo=0.0, hi=1000.0, lo_open=True))
     acts = []
     for i, a in enumerate(data.get("actions") or []):
+        if not isinstance(a, dict):
+            raise InputError(f"actions[{i}]: got {printable(a, 40)}", path=path, expected="an object")
+        for k in ("start_frame", "end_frame"):
+            check_number(a.get(k), f"actions[{i}].{k}", path, lo=0, hi=MAX_FRAME_INDEX, integer=True)
+        check_number(a.get("confidence", 1.0), f"actions[{i}].confidence", path, lo=0.0, hi=1.0)
+        for k in ("action", "hand", "object"):
+            if not isinstance(a.get(k), str):
+                raise InputError(f"actions[{i}].{k}: got {printable(a.get(k), 40)}", path=path, expected="a string")
+        if a.get("target") is not None and not isinstance(a.get("target"), str):
+            raise InputError(f"actions[{i}].target: got {printable(a.get('target'), 40)}", path=path,
+                             expected="a string or null")
+        if not isinstance(a.get("constraints", []) or [], list):
+            raise InputError(f"actions[{i}].constraints: not a list", path=path, expected="a list of names")
         try:
             acts.append(Action(
                 action=str(a["action"]), hand=str(a["hand"]), object=str(a["object"]),
@@ -95,6 +112,8 @@ def actions_from_json(data: Any, path: str = "<memory>") -> ActionSequence:
     activities = []
     for i, a in enumerate(data.get("activities") or []):
         try:
+            if not all(isinstance(k, int) and not isinstance(k, bool) for k in a["actions"]):
+                raise ValueError("action indices must be integers")
             idx = tuple(int(k) for k in a["actions"])
             name = str(a["name"])
         except (KeyError, TypeError, ValueError) as exc:
@@ -102,9 +121,12 @@ def actions_from_json(data: Any, path: str = "<memory>") -> ActionSequence:
         if any(k < 0 or k >= len(acts_t) for k in idx):
             raise InputError(f"activities[{i}] names an action index out of range", path=path)
         activities.append(Activity(name, idx))
-    return ActionSequence(source=str(data.get("source", path)), fps=float(data.get("fps", 30.0)),
+    objects = data.get("objects") or {}
+    if not isinstance(objects, dict):
+        raise InputError("objects must be an object (instance -> class)", path=path)
+    return ActionSequence(source=str(data.get("source", path)), fps=fps,
                           actions=acts_t, activities=tuple(activities),
-                          objects=dict(data.get("objects") or {}))
+                          objects=dict(objects))
 
 
 def load_actions(path: str | Path) -> ActionSequence:
@@ -124,4 +146,8 @@ def actions_file_or_none(path: str | Path) -> ActionSequence | None:
     data = read_json(p)
     if isinstance(data, dict) and data.get("format") == FORMAT:
         return actions_from_json(data, str(p))
+    fmt = data.get("format") if isinstance(data, dict) else None
+    if (isinstance(fmt, str) and fmt.startswith("pbd_bt.actions")) or p.name.endswith(".actions.json"):
+        from pbd_bt.reading import printable
+        raise InputError(f"format is {printable(fmt)}", path=str(p), expected=f"'{FORMAT}'")
     return None

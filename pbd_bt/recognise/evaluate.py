@@ -38,6 +38,11 @@ from scipy.optimize import linear_sum_assignment
 from pbd_bt.recognise.action_defs import FORMAT as ACTIONS_FORMAT, Action, ActionSequence, actions_from_json
 from pbd_bt.errors import InputError
 from pbd_bt.fileio import read_json
+from pbd_bt.reading import MAX_FRAME_INDEX, check_number
+
+
+def _is_index(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= MAX_FRAME_INDEX
 
 KIT_ACTIONS = {0: "idle", 1: "approach", 2: "retreat", 3: "lift", 4: "place", 5: "hold", 6: "pour",
                7: "cut", 8: "hammer", 9: "saw", 10: "stir", 11: "screw", 12: "drink", 13: "wipe"}
@@ -72,8 +77,11 @@ def load_kit_truth(path: str | Path) -> tuple[list[TruthAction], list[tuple[str,
         held = None
         for i in range(1, len(seq), 2):
             lab, s, e = seq[i], seq[i - 1], seq[i + 1]
-            if not (isinstance(lab, list) and len(lab) == 3 and isinstance(s, int) and isinstance(e, int)):
-                raise InputError(f"{key}[{i}]: bad segment", path=str(p), expected="[action_id, class_id, instance]")
+            if not (isinstance(lab, list) and len(lab) == 3 and all(_is_index(x) for x in (s, e, lab[0]))
+                    and (lab[1] is None or _is_index(lab[1]))
+                    and (lab[2] is None or (isinstance(lab[2], (str, int)) and not isinstance(lab[2], bool)))):
+                raise InputError(f"{key}[{i}]: bad segment", path=str(p),
+                                 expected=f"integer frames 0..{MAX_FRAME_INDEX} around [action_id, class_id, instance]")
             name = KIT_ACTIONS.get(lab[0], f"action_{lab[0]}")
             end = max(s, e - 1)
             raw.append((hand, s, end, name))
@@ -98,13 +106,19 @@ def load_truth(path: str | Path, fps: float = 30.0) -> list[TruthAction]:
         seq = actions_from_json(data, str(p))
         return [TruthAction(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame) for a in seq.actions]
     if isinstance(data, dict) and isinstance(data.get("actions"), list):
-        f = float(data.get("fps") or fps)
+        f = float(check_number(data.get("fps") or fps, "fps", str(p), lo=0.0, hi=1000.0, lo_open=True))
         out = []
         for i, a in enumerate(data["actions"]):
             try:
-                out.append(TruthAction(str(a["action"]), str(a.get("hand") or "unknown"), a.get("object"),
-                                       a.get("target"), int(round(float(a["start_s"]) * f)),
-                                       int(round(float(a["end_s"]) * f))))
+                if not isinstance(a, dict):
+                    raise TypeError(f"{type(a).__name__} instead of an object")
+                t0, t1 = (check_number(a[k], f"actions[{i}].{k}", str(p), lo=0.0, hi=MAX_FRAME_INDEX / f)
+                          for k in ("start_s", "end_s"))
+                names = [a.get(k) for k in ("object", "target")]
+                if not all(n is None or isinstance(n, str) for n in names):
+                    raise TypeError("object/target must be names or null")
+                out.append(TruthAction(str(a["action"]), str(a.get("hand") or "unknown"), names[0],
+                                       names[1], int(round(float(t0) * f)), int(round(float(t1) * f))))
             except (KeyError, TypeError, ValueError) as exc:
                 raise InputError(f"actions[{i}]: bad field {exc}", path=str(p),
                                  expected="action, hand, object, start_s, end_s") from None
