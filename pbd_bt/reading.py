@@ -137,7 +137,7 @@ def read_text(path: str | os.PathLike, *, what: str = "file", limits: Limits = D
     text = decode_text(read_bytes(path, what=what, limits=limits, frame=frame, expected=expected),
                        str(path), frame=frame, what=what)
     if not allow_empty and not text.strip():
-        raise InputError(f"{what} is empty", path=str(path), frame=frame, expected=expected)
+        raise InputError(f"empty {what}", path=str(path), frame=frame, expected=expected)
     return text
 
 

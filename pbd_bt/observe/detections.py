@@ -28,7 +28,6 @@ Class files (``classes=``), any of:
 
 from __future__ import annotations
 
-import json
 import re
 import sys
 from dataclasses import dataclass
@@ -93,23 +92,13 @@ def detect_coco_numbering(ids: Iterable[int]) -> tuple[str, bool]:
 
 def load_class_names(path: str | Path) -> dict[int, str]:
     """Read a class file (JSON list / JSON id->name object / COCO ``categories`` / text lines)."""
+    from pbd_bt.reading import YAML_CONFIG, parse_json, read_text
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("class-name file not found", path=str(p)) from None
-    except OSError as exc:
-        raise InputError(f"cannot read class-name file: {exc.strerror}", path=str(p)) from None
-    if not text.strip():
-        raise InputError("class-name file is empty", path=str(p),
-                         expected="a JSON list/object of class names or one name per line")
+    text = read_text(p, what="class-name file", limits=YAML_CONFIG,
+                     expected="a JSON list/object of class names or one name per line")
     stripped = text.lstrip()
     if stripped[:1] in "[{":
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
-        return _names_from_json(data, str(p))
+        return _names_from_json(parse_json(text, str(p)), str(p))
     names: dict[int, str] = {}
     i = 0
     for line in text.splitlines():
@@ -204,17 +193,9 @@ def _frame_index(v: Any) -> int:
 
 def load_detections(path: str | Path, classes: str | Path | Mapping[int, str] | None = None) -> DetectionTable:
     """Read a COCO results JSON file into a :class:`DetectionTable` (see the module docstring)."""
+    from pbd_bt.reading import MAX_FRAME_INDEX, printable, read_json
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("detections file not found", path=str(p)) from None
-    if not text.strip():
-        raise InputError("detections file is empty", path=str(p), expected="a COCO results JSON list")
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg}", path=str(p), line=exc.lineno) from None
+    data = read_json(p, what="detections file", expected="a COCO results JSON list")
     if isinstance(data, dict) and isinstance(data.get("annotations"), list):
         data = data["annotations"]  # tolerate {"annotations": [...]} wrappers
     if not isinstance(data, list):
@@ -237,23 +218,31 @@ def load_detections(path: str | Path, classes: str | Path | Mapping[int, str] | 
         if (not isinstance(b, (list, tuple)) or len(b) != 4
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in b)):
             raise InputError(f"{where}: bad bbox {b!r}", path=str(p), frame=f, expected="[x, y, w, h] numbers")
+        if not 0 <= f <= MAX_FRAME_INDEX:
+            raise InputError(f"{where}: image_id {printable(r['image_id'], 40)} is out of range", path=str(p),
+                             expected=f"a frame index 0..{MAX_FRAME_INDEX}")
         x, y, w, h = (float(v) for v in b)
-        if not all(np.isfinite([x, y, w, h])) or w < 0 or h < 0:
-            raise InputError(f"{where}: bbox {b!r} has a negative or non-finite size", path=str(p), frame=f,
-                             expected="[x, y, w, h] with w, h >= 0")
+        if not all(np.isfinite([x, y, w, h])) or w < 0 or h < 0 or max(abs(x), abs(y), w, h) > 1e6:
+            raise InputError(f"{where}: bbox {printable(b, 60)} has a negative, non-finite or huge size",
+                             path=str(p), frame=f, expected="[x, y, w, h] px within ±1e6 with w, h >= 0")
         s = r.get("score", 1.0)
-        if not isinstance(s, (int, float)) or isinstance(s, bool) or not np.isfinite(s):
-            raise InputError(f"{where}: bad score {s!r}", path=str(p), frame=f, expected="a number 0..1")
+        if not isinstance(s, (int, float)) or isinstance(s, bool) or not np.isfinite(s) or not 0 <= s <= 1:
+            raise InputError(f"{where}: bad score {printable(s, 40)}", path=str(p), frame=f,
+                             expected="a number 0..1")
         if "category_name" in r and isinstance(r["category_name"], str):
             cat_ids.append(None)
             cat_names.append(r["category_name"].strip())
-        elif isinstance(r.get("category_id"), int) and not isinstance(r.get("category_id"), bool):
+        elif (isinstance(r.get("category_id"), int) and not isinstance(r.get("category_id"), bool)
+              and 0 <= r["category_id"] <= 1_000_000):
             cat_ids.append(int(r["category_id"]))
             cat_names.append(None)
         else:
-            raise InputError(f"{where}: needs an integer 'category_id' or a string 'category_name'",
+            raise InputError(f"{where}: needs an integer 'category_id' (0..1000000) or a string 'category_name'",
                              path=str(p), frame=f)
         t = r.get("track_id")
+        if t is not None and (isinstance(t, bool) or not isinstance(t, (int, str))):
+            raise InputError(f"{where}: track_id {printable(t, 40)}", path=str(p), frame=f,
+                             expected="an integer or a string")
         if has_track is None:
             has_track = t is not None
         elif has_track != (t is not None):

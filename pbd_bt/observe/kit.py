@@ -13,7 +13,6 @@ With ``project=True`` boxes are projected to 2D image boxes with pinhole intrins
 
 from __future__ import annotations
 
-import json
 import re
 import sys
 from dataclasses import dataclass
@@ -65,29 +64,24 @@ class _Record:
 
 
 def _read_frame(path: Path, k: int) -> list[_Record]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=str(path), frame=k) from None
-    if not text.strip():
-        raise InputError("empty frame file", path=str(path), frame=k, expected="a JSON list of object records")
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON ({exc.msg}; truncated file?)", path=str(path), line=exc.lineno,
-                         frame=k) from None
+    from pbd_bt.reading import check_number, printable, read_json
+    data = read_json(path, what="frame file", frame=k, expected="a JSON list of object records")
     if not isinstance(data, list):
         raise InputError("frame file must hold a list of records", path=str(path), frame=k)
     out = []
     for j, r in enumerate(data):
-        try:
-            b = r["bounding_box"]
-            box = tuple(float(b[key]) for key in ("x0", "y0", "z0", "x1", "y1", "z1"))
-            label = str(r["class_name"])
-            name = str(r.get("instance_name") or label)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"record {j}: missing or bad field {exc}", path=str(path), frame=k,
-                             expected="bounding_box {x0..z1}, class_name, instance_name") from None
+        if not isinstance(r, dict) or not isinstance(r.get("bounding_box"), dict):
+            raise InputError(f"record {j}: no 'bounding_box' object", path=str(path), frame=k,
+                             expected="bounding_box {x0..z1}, class_name, instance_name")
+        b = r["bounding_box"]
+        box = tuple(float(check_number(b.get(key), f"record {j}: bounding_box.{key}", str(path), frame=k,
+                                       lo=-1e6, hi=1e6))
+                    for key in ("x0", "y0", "z0", "x1", "y1", "z1"))
+        label = r.get("class_name")
+        name = r.get("instance_name") or label
+        if not isinstance(label, str) or not label.strip() or not isinstance(name, str):
+            raise InputError(f"record {j}: class_name {printable(label, 40)}", path=str(path), frame=k,
+                             expected="a class name (string) and an optional instance_name (string)")
         out.append(_Record(name, label, box))  # type: ignore[arg-type]
     return out
 
@@ -125,7 +119,12 @@ def detect_up_axis(boxes: list[np.ndarray], hands: list[np.ndarray] | None = Non
     usable = [b[np.isfinite(b).all(axis=1)] for b in boxes]
     usable = [b for b in usable if len(b) >= 3]
     if len(usable) < 2:
-        raise InputError("need at least two objects to detect the vertical axis", expected="--up-axis ±x|±y|±z")
+        seen = sum(1 for b in boxes if np.isfinite(b).all(axis=1).any())
+        if seen >= 2:
+            raise InputError(f"{seen} objects but too few frames to detect the vertical axis (each object "
+                             "must be seen in at least 3 frames)", expected="--up-axis ±x|±y|±z, or a longer take")
+        raise InputError(f"need at least two objects to detect the vertical axis ({seen} seen)",
+                         expected="--up-axis ±x|±y|±z")
     scale = float(np.median(np.concatenate([np.max(b[:, 3:] - b[:, :3], axis=1) for b in usable])))
     hand_boxes = [h[np.isfinite(h).all(axis=1)] for h in (hands or [])]
     scores = {}
@@ -167,14 +166,28 @@ def load_kit(path: str | Path, *, fps: float | None = None, units: str | None = 
     fdir = find_frames_dir(root)
     if not fdir.is_dir():
         raise InputError("not a directory", path=str(root), expected="a KIT take folder with 3d_objects/")
-    files = {}
+    from pbd_bt.reading import MAX_FRAMES, check_frame_indices
+    files: dict[int, Path] = {}
     for p in fdir.iterdir():
         m = FRAME_RE.match(p.name)
         if m:
-            files[int(m.group(1))] = p
+            if len(m.group(1).lstrip("0")) > 8:
+                raise InputError(f"frame number of {p.name} is out of range", path=str(p),
+                                 expected="frame_K.json with K < 10**7")
+            k = int(m.group(1))
+            if k in files:  # frame_07.json and frame_007.json: which one is frame 7?
+                raise InputError(f"two frame files for frame {k}: {files[k].name} and {p.name}",
+                                 path=str(fdir), frame=k, expected="one frame_K.json per frame")
+            files[k] = p
     if not files:
         raise InputError("no frame_K.json files", path=str(fdir), expected="3d_objects/frame_0.json ...")
+    # a take starts at frame 0: the span 0..max is what gets allocated, so bound it first
+    check_frame_indices(list(files) + ([0] if 0 not in files else []), str(fdir), what="frame file",
+                        max_span=MAX_FRAMES)
     n = max(files) + 1
+    if n - len(files) > MAX_MISSING_RUN * max(1, len(files)):
+        raise InputError(f"{n - len(files)} of {n} frame files missing", path=str(fdir), frame=max(files),
+                         expected="frame files numbered 0, 1, 2, ... with short gaps")
     missing = sorted(set(range(n)) - set(files))
     if missing:
         runs = np.split(np.array(missing), np.nonzero(np.diff(missing) > 1)[0] + 1)

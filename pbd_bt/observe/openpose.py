@@ -27,7 +27,6 @@ numerically; missing numbers are gaps in ``Demonstration.frames``).
 
 from __future__ import annotations
 
-import json
 import re
 import sys
 from pathlib import Path
@@ -54,6 +53,9 @@ def keypoint_files(folder: Path) -> dict[int, Path]:
     for p in folder.iterdir():
         m = KEYPOINTS_RE.match(p.name)
         if m:
+            if len(m.group(2).lstrip("0")) > 8:
+                raise InputError(f"frame number of {p.name} is out of range", path=str(p),
+                                 expected="*_<frame>_keypoints.json with frame < 10**7")
             k = int(m.group(2))
             if k in files:
                 raise InputError(f"two keypoint files for frame {k}: {files[k].name}, {p.name}",
@@ -81,19 +83,18 @@ def _triples(values: Any, what: str, path: Path, frame: int) -> np.ndarray:
     return a
 
 
+def _check_range(a: np.ndarray, what: str, path: Path, frame: int) -> None:
+    """Pixel coordinates within ±1e6, confidences in 0..1 (after the keypoint count is checked)."""
+    bad = (np.abs(np.nan_to_num(a[:, :2])) > 1e6).any(axis=1) | (a[:, 2] < 0) | (a[:, 2] > 1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InputError(f"{what}: keypoint {k} is {a[k].tolist()}", path=str(path), frame=frame,
+                         expected="x, y within ±1e6 px and a confidence in 0..1")
+
+
 def _read(path: Path, frame: int) -> list[dict[str, np.ndarray]]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=str(path), frame=frame) from None
-    if not text.strip():
-        raise InputError("empty keypoint file", path=str(path), frame=frame,
-                         expected='OpenPose JSON {"people": [...]}')
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON ({exc.msg}; truncated file?)", path=str(path), line=exc.lineno,
-                         frame=frame) from None
+    from pbd_bt.reading import read_json
+    data = read_json(path, what="keypoint file", frame=frame, expected='OpenPose JSON {"people": [...]}')
     if not isinstance(data, dict) or not isinstance(data.get("people"), list):
         raise InputError("no 'people' list", path=str(path), frame=frame,
                          expected='OpenPose JSON {"version": 1.3, "people": [...]}')
@@ -105,6 +106,7 @@ def _read(path: Path, frame: int) -> list[dict[str, np.ndarray]]:
         if len(body) and len(body) not in BODY_MODELS:
             raise InputError(f"people[{j}].pose_keypoints_2d has {len(body)} keypoints", path=str(path),
                              frame=frame, expected="25 (BODY_25), 18 (COCO) or 15 (MPI) keypoints x 3 values")
+        _check_range(body, f"people[{j}].pose_keypoints_2d", path, frame)
         rec = {"body": body}
         for side in ("left", "right"):
             h = _triples(person.get(f"hand_{side}_keypoints_2d"), f"people[{j}].hand_{side}_keypoints_2d",
@@ -112,6 +114,7 @@ def _read(path: Path, frame: int) -> list[dict[str, np.ndarray]]:
             if len(h) and len(h) != HAND_KEYPOINTS:
                 raise InputError(f"people[{j}].hand_{side}_keypoints_2d has {len(h)} keypoints", path=str(path),
                                  frame=frame, expected=f"{HAND_KEYPOINTS} hand keypoints x 3 values")
+            _check_range(h, f"people[{j}].hand_{side}_keypoints_2d", path, frame)
             rec[side] = h
         pid = person.get("person_id")
         if isinstance(pid, list) and pid and isinstance(pid[0], int) and pid[0] >= 0:
@@ -241,7 +244,9 @@ def load_openpose(folder: str | Path, detections: str | Path | DetectionTable | 
     if not files:
         raise InputError("no *_keypoints.json files", path=str(root),
                          expected="OpenPose --write_json output (e.g. video_000000000000_keypoints.json)")
-    frames = np.array(sorted(files), dtype=int)
+    from pbd_bt.reading import MAX_FRAME_INDEX, check_frame_indices
+    frames = np.array(check_frame_indices(files, str(root), what="keypoint file",
+                                          max_span=MAX_FRAME_INDEX + 1), dtype=int)
     meta: dict[str, Any] = {"importer": "openpose"}
     if fps is None:
         print(f"pbd-bt: warning: {root}: OpenPose JSON carries no frame rate; assuming {DEFAULT_FPS:g} fps "
