@@ -61,6 +61,7 @@ STAGES: dict[str, str] = {
     "compile": "pbd_bt.tree.bench:bench_compile",
     "sim": "pbd_bt.execute.sim.bench:bench_sim",
     "observe": "pbd_bt.observe.bench:bench_observe",
+    "parallel": "pbd_bt.execute.parallel:bench_parallel",
 }
 
 

@@ -34,6 +34,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--inject", choices=["slip", "push", "drop"],
                    help="one fault per run (object slips mid-carry, pushed before the grasp, detection "
                         "dropped); prints the recovery rate through the tree's retries and recovery subtrees")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run the seeds in N worker processes (default 1: serially); per-seed results "
+                        "are the same for any N")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="run the seeds as Ray tasks on a cluster: 'auto' (the running one), HOST:PORT, "
+                        "ray://HOST:PORT, or 'local' (start one here with --jobs CPUs); needs pbd-bt[ray]")
     p.set_defaults(func=cmd_evaluate_sim)
 
 
@@ -45,7 +51,7 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
     if args.min_rate is not None and not 0.0 <= args.min_rate <= 1.0:
         raise InputError("--min-rate must be in [0, 1]")
     from pbd_bt.fileio import write_json_atomic
-    from pbd_bt.execute.sim.runner import evaluate_seeds
+    from pbd_bt.execute.parallel import evaluate
     from pbd_bt.execute.sim.scene_spec import load_scene
     from pbd_bt.tree.spec import load_any
 
@@ -55,9 +61,11 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
         if name not in scene.init:
             raise InputError(f"--remove {name}: no such object in the scene "
                              f"(objects: {', '.join(scene.object_names())})", path=args.scene)
-    ev = evaluate_seeds(spec, args.scene, range(args.first_seed, args.first_seed + args.seeds),
-                        progress=not args.no_progress, remove=args.remove, report_dir=args.report_dir,
-                        time_budget_per_leaf=args.leaf_budget, inject=args.inject)
+    if args.jobs < 1:
+        raise InputError("--jobs must be >= 1")
+    ev = evaluate(spec, args.scene, range(args.first_seed, args.first_seed + args.seeds),
+                  jobs=args.jobs, ray=args.ray, progress=not args.no_progress, remove=args.remove,
+                  report_dir=args.report_dir, time_budget_per_leaf=args.leaf_budget, inject=args.inject)
     print(ev.summary())
     if args.inject:
         hit = [r for r in ev.runs if (r.get("fault") or {}).get("injected")]
