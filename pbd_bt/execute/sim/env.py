@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 
+from pbd_bt.errors import PbdBtError
 from pbd_bt.execute.sim.geometry import ObjectGeometry, Part, Pose, quat_from_axis_angle, quat_mul, yaw_quat
 from pbd_bt.execute.sim.scene_spec import ObjectPose, ObjectSpec, SceneSpec
 
@@ -42,6 +43,17 @@ FINGER_OPEN = 0.04
 CONTACT_OFFSET_PARTICLE = 0.002
 CONTACT_OFFSET_OBJECT = 0.003
 CONTACT_OFFSET_ROBOT = 0.004
+#: Physics steps one environment may take in all (settle included): a bound on any run's work,
+#: whatever the scene's timestep (4.6 h of simulated time at 1/120 s; far above any task).
+MAX_STEPS_PER_RUN = 2_000_000
+
+
+class StepBudgetExceeded(PbdBtError):
+    """More than ``SimEnv.max_steps`` physics steps (settle included) in one environment."""
+
+
+class NonFiniteTarget(PbdBtError):
+    """A drive target or torque that is not finite: never handed to the simulator."""
 
 
 def panda_urdf() -> str:
@@ -110,6 +122,9 @@ class SimEnv:
         self.scene.set_timestep(self.timestep)
         self.time = 0.0
         self.steps = 0
+        #: physics steps taken in all (settle included), against ``max_steps``
+        self.total_steps = 0
+        self.max_steps = MAX_STEPS_PER_RUN
         self.step_callbacks: list[Callable[["SimEnv"], None]] = []
         self.controller: Callable[["SimEnv"], None] | None = None
         self._build_table()
@@ -318,11 +333,21 @@ class SimEnv:
         n = int(round(seconds / self.timestep))
         for _ in range(n):
             self._apply_targets()
+            self._count_step()
             self.scene.step()
         self.time = 0.0
         self.steps = 0
 
+    def _count_step(self) -> None:
+        self.total_steps += 1
+        if self.total_steps > self.max_steps:
+            raise StepBudgetExceeded(f"the run took more than {self.max_steps} physics steps "
+                                     f"(timestep {self.timestep:g} s, settle included)")
+
     def _apply_targets(self) -> None:
+        if not (np.isfinite(self.arm_target).all() and np.isfinite(self.arm_vel_target).all()
+                and np.isfinite(self.arm_torque_ff).all() and math.isfinite(self.gripper_target)):
+            raise NonFiniteTarget("a non-finite arm target reached the simulator interface; not stepped")
         for j, q, qd in zip(self.arm_joints, self.arm_target, self.arm_vel_target):
             j.set_drive_target(float(q))
             j.set_drive_velocity_target(float(qd))
@@ -350,6 +375,7 @@ class SimEnv:
         if self.controller is not None:
             self.controller(self)
         self._apply_targets()
+        self._count_step()
         self.scene.step()
         self.steps += 1
         self.time = self.steps * self.timestep

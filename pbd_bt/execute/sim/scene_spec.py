@@ -55,6 +55,26 @@ ROBOT_MODELS = ("panda",)
 #: Radius around the robot base (m) that objects must keep clear of.
 ROBOT_BASE_CLEARANCE = 0.16
 
+# Physical plausibility: ranges a tabletop scene must keep to, checked before any physics, so the
+# simulator never receives a non-finite or absurd number (PhysX and pinocchio abort on those).
+#: Physics step (s): below 0.1 ms a run is millions of steps; above 20 ms contacts explode.
+TIMESTEP_RANGE = (1e-4, 0.02)
+#: PhysX solver iterations (position: at least 1).
+SOLVER_ITERATIONS_MAX = 64
+#: Table top edge lengths (m) and thickness (m).
+TABLE_SIZE_RANGE = (0.2, 5.0)
+TABLE_THICKNESS_RANGE = (0.005, 0.5)
+#: Positions (m) of the table centre, the robot base and init poses lie within ± this.
+POSITION_BOUND = 5.0
+#: Mass of one object (kg): what a Panda (3 kg payload) could meet on a table.
+MASS_RANGE = (0.001, 20.0)
+#: Each ``size:`` value (m).
+SIZE_RANGE = (0.001, 2.0)
+#: Coefficients of friction.
+FRICTION_MAX = 5.0
+#: Mass of one contents particle (kg).
+PARTICLE_MASS_RANGE = (1e-7, 0.05)
+
 # ----------------------------------------------------------------------------------------------
 # YAML with line numbers
 
@@ -83,8 +103,11 @@ def _construct(node: yaml.Node, loader: yaml.SafeLoader) -> Any:
         d.line = node.start_mark.line + 1
         d.key_lines = {}
         for k, v in node.value:
-            key = loader.construct_object(k, deep=True) if not isinstance(k, yaml.ScalarNode) \
-                else loader.construct_scalar(k) if k.tag == "tag:yaml.org,2002:str" else loader.construct_object(k)
+            if not isinstance(k, yaml.ScalarNode):
+                raise ValidationError("mapping keys must be plain scalars", line=k.start_mark.line + 1)
+            key = loader.construct_scalar(k) if k.tag == "tag:yaml.org,2002:str" else loader.construct_object(k)
+            if key in d:
+                raise ValidationError(f"duplicate key {key!r}", line=k.start_mark.line + 1)
             d[key] = _construct(v, loader)
             d.key_lines[key] = k.start_mark.line + 1
         return d
@@ -93,24 +116,28 @@ def _construct(node: yaml.Node, loader: yaml.SafeLoader) -> Any:
         lst.line = node.start_mark.line + 1
         lst.item_lines = [v.start_mark.line + 1 for v in node.value]
         return lst
-    return loader.construct_object(node, deep=True)
+    v = loader.construct_object(node, deep=True)
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ValidationError(f"{node.value!r} is not a finite number", line=node.start_mark.line + 1,
+                              expected="a finite number")
+    return v
 
 
 def load_yaml_located(text: str, path: str = "<string>") -> Any:
-    """Parse YAML into plain values whose mappings/lists know their line numbers."""
+    """Parse YAML into plain values whose mappings/lists know their line numbers. Composition
+    goes through the reading layer (:func:`pbd_bt.reading.compose_yaml`: anchors, aliases and
+    tags refused, nesting and size bounded); a non-finite number is refused here."""
+    from pbd_bt.errors import InputError
+    from pbd_bt.reading import compose_yaml
     try:
-        loader = yaml.SafeLoader(text)
-        try:
-            node = loader.get_single_node()
-            if node is None:
-                return LDict()
-            return _construct(node, loader)
-        finally:
-            loader.dispose()
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise ValidationError(f"not valid YAML: {getattr(e, 'problem', e)}", path=path,
-                              line=mark.line + 1 if mark else None) from None
+        node = compose_yaml(text, path)
+        if node is None:
+            return LDict()
+        return _construct(node, yaml.SafeLoader(""))
+    except InputError as e:
+        raise ValidationError(e.bare_message, path=path, line=e.line, expected=e.expected) from None
+    except (yaml.YAMLError, ValueError, OverflowError) as e:
+        raise ValidationError(f"not valid YAML: {getattr(e, 'problem', e)}", path=path) from None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -264,6 +291,11 @@ _COLOURS = {
 }
 
 
+def _show(v: Any) -> str:
+    from pbd_bt.reading import printable
+    return printable(v, 60)
+
+
 class _Ctx:
     def __init__(self, path: str):
         self.path = path
@@ -286,21 +318,30 @@ class _Ctx:
                 raise self.err(f"{where} lacks required key {k!r}", d.line)
 
     def number(self, d: LDict, key: str, where: str, default: float | None = None, *,
-               positive: bool = False, nonneg: bool = False) -> float:
+               positive: bool = False, nonneg: bool = False, lo: float | None = None,
+               hi: float | None = None, integer: bool = False) -> float:
+        """A finite number (an integer when ``integer``) in [lo, hi] (physical plausibility)."""
         if key not in d:
             if default is None:
                 raise self.err(f"{where} lacks required key {key!r}", d.line)
             return float(default)
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.err(f"{where}.{key} must be a number", d.line_of(key))
+            raise self.err(f"{where}.{key} must be a finite number, got {_show(v)}", d.line_of(key))
+        if integer and not (isinstance(v, int) or float(v).is_integer()):
+            raise self.err(f"{where}.{key} must be an integer, got {_show(v)}", d.line_of(key))
         if positive and v <= 0:
             raise self.err(f"{where}.{key} must be > 0", d.line_of(key))
         if nonneg and v < 0:
             raise self.err(f"{where}.{key} must be >= 0", d.line_of(key))
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise self.err(f"{where}.{key} = {_show(v)} is outside the plausible range", d.line_of(key),
+                           expected=f"{lo if lo is not None else '-inf'} .. {hi if hi is not None else 'inf'}")
         return float(v)
 
-    def vector(self, d: LDict, key: str, n: int, where: str, default: Sequence[float] | None = None) -> tuple:
+    def vector(self, d: LDict, key: str, n: int, where: str, default: Sequence[float] | None = None, *,
+               bound: float = 10.0) -> tuple:
+        """``n`` finite numbers, each within ±``bound`` (m for positions: a tabletop scene)."""
         if key not in d:
             if default is None:
                 raise self.err(f"{where} lacks required key {key!r}", d.line)
@@ -309,6 +350,9 @@ class _Ctx:
         if not isinstance(v, list) or len(v) != n or not all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
             raise self.err(f"{where}.{key} must be a list of {n} numbers", d.line_of(key))
+        if not all(math.isfinite(x) and abs(x) <= bound for x in v):
+            raise self.err(f"{where}.{key} = {_show(v)}: every value must be finite and within ±{bound:g}",
+                           d.line_of(key))
         return tuple(float(x) for x in v)
 
     def colour(self, d: LDict, key: str, where: str, default: Sequence[float]) -> tuple:
@@ -380,11 +424,13 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
     phys = ctx.mapping(root.get("physics", LDict()), "physics", root.line_of("physics"))
     if "physics" in root:
         ctx.keys(phys, ("timestep", "solver_position_iterations", "solver_velocity_iterations"), "physics")
-    timestep = ctx.number(phys, "timestep", "physics", 1.0 / 120.0, positive=True)
-    if timestep > 0.02:
+    timestep = ctx.number(phys, "timestep", "physics", 1.0 / 120.0, positive=True, lo=TIMESTEP_RANGE[0])
+    if timestep > TIMESTEP_RANGE[1]:
         raise ctx.err("physics.timestep must be <= 0.02 s", phys.line_of("timestep"))
-    physics = PhysicsSpec(timestep, int(ctx.number(phys, "solver_position_iterations", "physics", 8, positive=True)),
-                          int(ctx.number(phys, "solver_velocity_iterations", "physics", 1, nonneg=True)))
+    physics = PhysicsSpec(timestep, int(ctx.number(phys, "solver_position_iterations", "physics", 8, positive=True,
+                                                   hi=SOLVER_ITERATIONS_MAX, integer=True)),
+                          int(ctx.number(phys, "solver_velocity_iterations", "physics", 1, nonneg=True,
+                                         hi=SOLVER_ITERATIONS_MAX, integer=True)))
 
     build = ctx.mapping(root["build"], "build", root.line_of("build"))
     ctx.keys(build, ("table", "robot", "camera", "objects"), "build", required=("objects",))
@@ -392,12 +438,16 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
     t = ctx.mapping(build.get("table", LDict()), "build.table", build.line_of("table"))
     ctx.keys(t, ("size", "center", "thickness", "friction", "colour"), "build.table")
     table = TableSpec(ctx.vector(t, "size", 2, "build.table", (1.4, 1.2)),
-                      ctx.vector(t, "center", 2, "build.table", (0.0, 0.0)),
-                      ctx.number(t, "thickness", "build.table", 0.04, positive=True),
-                      ctx.number(t, "friction", "build.table", 0.8, nonneg=True),
+                      ctx.vector(t, "center", 2, "build.table", (0.0, 0.0), bound=POSITION_BOUND),
+                      ctx.number(t, "thickness", "build.table", 0.04, positive=True, lo=TABLE_THICKNESS_RANGE[0],
+                                 hi=TABLE_THICKNESS_RANGE[1]),
+                      ctx.number(t, "friction", "build.table", 0.8, nonneg=True, hi=FRICTION_MAX),
                       ctx.colour(t, "colour", "build.table", _COLOURS["wood"]))
     if min(table.size) <= 0:
         raise ctx.err("build.table.size must be positive", t.line_of("size"))
+    if not all(TABLE_SIZE_RANGE[0] <= x <= TABLE_SIZE_RANGE[1] for x in table.size):
+        raise ctx.err(f"build.table.size {list(table.size)} is outside the plausible range", t.line_of("size"),
+                      expected=f"edges of {TABLE_SIZE_RANGE[0]}..{TABLE_SIZE_RANGE[1]} m")
 
     r = ctx.mapping(build.get("robot", LDict()), "build.robot", build.line_of("robot"))
     ctx.keys(r, ("model", "base", "base_yaw_deg", "qpos"), "build.robot")
@@ -406,17 +456,21 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
         raise ctx.err(f"unknown robot model {model!r}", r.line_of("model"), expected=", ".join(ROBOT_MODELS))
     qpos = PANDA_REST
     if "qpos" in r:
-        qpos = ctx.vector(r, "qpos", 9, "build.robot")
-    robot = RobotSpec(model, ctx.vector(r, "base", 2, "build.robot", (-0.615, 0.0)),
-                      math.radians(ctx.number(r, "base_yaw_deg", "build.robot", 0.0)), tuple(qpos))
+        qpos = ctx.vector(r, "qpos", 9, "build.robot", bound=2 * math.pi)
+    robot = RobotSpec(model, ctx.vector(r, "base", 2, "build.robot", (-0.615, 0.0), bound=POSITION_BOUND),
+                      math.radians(ctx.number(r, "base_yaw_deg", "build.robot", 0.0, lo=-360.0, hi=360.0)),
+                      tuple(qpos))
 
     c = ctx.mapping(build.get("camera", LDict()), "build.camera", build.line_of("camera"))
     ctx.keys(c, ("eye", "target", "fov_deg", "width", "height"), "build.camera")
-    camera = CameraSpec(ctx.vector(c, "eye", 3, "build.camera", (0.55, -0.95, 0.75)),
-                        ctx.vector(c, "target", 3, "build.camera", (0.0, 0.0, 0.1)),
-                        ctx.number(c, "fov_deg", "build.camera", 55.0, positive=True),
-                        int(ctx.number(c, "width", "build.camera", 640, positive=True)),
-                        int(ctx.number(c, "height", "build.camera", 480, positive=True)))
+    camera = CameraSpec(ctx.vector(c, "eye", 3, "build.camera", (0.55, -0.95, 0.75), bound=20.0),
+                        ctx.vector(c, "target", 3, "build.camera", (0.0, 0.0, 0.1), bound=20.0),
+                        ctx.number(c, "fov_deg", "build.camera", 55.0, positive=True, lo=1.0, hi=170.0),
+                        int(ctx.number(c, "width", "build.camera", 640, positive=True, lo=16, hi=4096, integer=True)),
+                        int(ctx.number(c, "height", "build.camera", 480, positive=True, lo=16, hi=4096,
+                                       integer=True)))
+    if camera.eye == camera.target:
+        raise ctx.err("build.camera.eye and target are the same point", c.line_of("eye"))
 
     objs_node = ctx.mapping(build["objects"], "build.objects", build.line_of("objects"))
     if not objs_node:
@@ -443,12 +497,14 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
             raise ctx.err(f"unknown shape {shape!r}", o.line_of("shape"), expected=", ".join(SHAPE_KEYS))
         size = ctx.mapping(o.get("size", LDict()), f"{where}.size", o.line_of("size"))
         ctx.keys(size, SHAPE_KEYS[shape], f"{where}.size")
+        for k in size:
+            ctx.number(size, k, f"{where}.size", positive=True, lo=SIZE_RANGE[0], hi=SIZE_RANGE[1])
         try:
             geom = make_geometry(shape, dict(size))
         except ValueError as e:
             raise ctx.err(f"{where}: {e}", o.line_of("size")) from None
-        mass = ctx.number(o, "mass", where, 0.2, positive=True)
-        friction = ctx.number(o, "friction", where, 0.8, nonneg=True)
+        mass = ctx.number(o, "mass", where, 0.2, positive=True, lo=MASS_RANGE[0], hi=MASS_RANGE[1])
+        friction = ctx.number(o, "friction", where, 0.8, nonneg=True, hi=FRICTION_MAX)
         colour = ctx.colour(o, "colour", where, _COLOURS["grey"])
         contents = None
         if "contents" in o:
@@ -467,8 +523,10 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
             rad = ctx.number(cn, "radius", cw, 0.008, positive=True)
             if rad < 0.004 or rad > 0.02:
                 raise ctx.err(f"{cw}.radius must be in 0.004..0.02 m", cn.line_of("radius"))
-            pmass = ctx.number(cn, "mass", cw, 1000.0 * 4.0 / 3.0 * math.pi * rad ** 3 * 0.6, positive=True)
-            pfric = ctx.number(cn, "friction", cw, 0.1 if kind in ("water", "milk", "sauce") else 0.4, nonneg=True)
+            pmass = ctx.number(cn, "mass", cw, 1000.0 * 4.0 / 3.0 * math.pi * rad ** 3 * 0.6, positive=True,
+                               lo=PARTICLE_MASS_RANGE[0], hi=PARTICLE_MASS_RANGE[1])
+            pfric = ctx.number(cn, "friction", cw, 0.1 if kind in ("water", "milk", "sauce") else 0.4, nonneg=True,
+                               hi=FRICTION_MAX)
             contents = ContentsSpec(kind, count, rad, pmass, pfric)
             cap = _capacity(geom, rad)
             if count > cap:
@@ -481,7 +539,7 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
 
     ini = ctx.mapping(root["init"], "init", root.line_of("init"))
     ctx.keys(ini, ("seed_offset", "objects"), "init", required=("objects",))
-    seed_offset = int(ctx.number(ini, "seed_offset", "init", 0))
+    seed_offset = int(ctx.number(ini, "seed_offset", "init", 0, lo=0, hi=2 ** 31 - 1, integer=True))
     io = ctx.mapping(ini["objects"], "init.objects", ini.line_of("objects"))
     names = [o.name for o in objects]
     for k in io:
@@ -495,14 +553,14 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
         w = f"init.objects.{o.name}"
         e = ctx.mapping(io[o.name], w, io.line_of(o.name))
         ctx.keys(e, ("position", "yaw_deg", "randomise"), w, required=("position",))
-        pos = ctx.vector(e, "position", 2, w)
-        yaw = math.radians(ctx.number(e, "yaw_deg", w, 0.0))
+        pos = ctx.vector(e, "position", 2, w, bound=POSITION_BOUND)
+        yaw = math.radians(ctx.number(e, "yaw_deg", w, 0.0, lo=-3600.0, hi=3600.0))
         rx, ryaw = 0.0, 0.0
         if "randomise" in e:
             rn = ctx.mapping(e["randomise"], f"{w}.randomise", e.line_of("randomise"))
             ctx.keys(rn, ("xy", "yaw_deg"), f"{w}.randomise")
-            rx = ctx.number(rn, "xy", f"{w}.randomise", 0.0, nonneg=True)
-            ryaw = math.radians(ctx.number(rn, "yaw_deg", f"{w}.randomise", 0.0, nonneg=True))
+            rx = ctx.number(rn, "xy", f"{w}.randomise", 0.0, nonneg=True, hi=1.0)
+            ryaw = math.radians(ctx.number(rn, "yaw_deg", f"{w}.randomise", 0.0, nonneg=True, hi=360.0))
         init[o.name] = InitSpec(pos, yaw, rx, ryaw, e.line)
 
     _check_layout(ctx, objects, init, table, robot)
