@@ -1,0 +1,353 @@
+"""Where a mobile robot stands: the "where to stand" step before a job, and the planar drive there.
+
+Before a job starts (:meth:`StandPlanner.prepare`), the points it must reach are collected from
+its parameters (:func:`reach_targets`: the objects it names, except the one in the hand, which
+moves with it; a place's spot). If the base's current stand reaches all of them, the robot stays.
+Else stand-off candidates beside the table are scored:
+
+* candidates: every side of the table, base centres every :data:`STEP` m along it (clear of the
+  corners' legs), at the description's stand-off distances from the edge, facing the table,
+  turned toward the targets' centroid;
+* feasible: for every target, an IK solution (torso and arm, the table and the robot itself
+  collision-free) for a horizontal grasp from the robot's side at the object's mid-height or
+  a grasp from above its top (:meth:`StandPlanner.reaches`);
+* best: the most of the scene's other objects reachable too (later jobs then need no drive),
+  then the shortest drive.
+
+No candidate reaches every target: the job fails with ``out_of_reach`` (a typed reason, before
+anything moves). The drive (:meth:`StandPlanner.drive`): back away from the edge to a ring
+around the table, along the ring, in toward the new stand; each leg a straight planar line
+(x, y, yaw) timed by TOPP-RA under the base's limits and tracked by the base joints' PD drives.
+The arm keeps its configuration while the base drives; if the arm (or what it holds) would hit
+something on the way, it first moves to its rest configuration. The head looks at the targets.
+
+World frame as in :mod:`pbd_bt.execute.sim.env` (table top z = 0); m, s, rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Generator, Iterable, Mapping
+
+import numpy as np
+
+from pbd_bt.execute.sim.geometry import Pose, quat_to_mat, yaw_quat
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pbd_bt.execute.sim.world import SimWorld
+
+#: Spacing (m) of stand-off candidates along a table side.
+STEP = 0.12
+#: Keep the base centre this far (m) from a table corner along a side (the legs).
+CORNER_CLEARANCE = 0.32
+#: Extra distance (m) from the table edge of the ring the base drives around the table on.
+RING = 0.62
+#: Most candidates IK-checked per decision (best first by the geometric pre-score).
+MAX_CHECKED = 40
+
+
+@dataclass(frozen=True)
+class ReachTarget:
+    """A point a job must reach: an object's origin (world (3,)) and its height (m)."""
+
+    name: str
+    position: tuple[float, float, float]
+    height: float
+
+
+def reach_targets(world: "SimWorld", params: Mapping[str, Any]) -> list[ReachTarget]:
+    """The points a job with ``params`` must reach: the objects named by ``object`` / ``target``
+    (but not the held one: it moves with the hand), and, when the held object goes back to its
+    ``original`` place or to a ``pose``, that spot."""
+    env = world.env
+    out: list[ReachTarget] = []
+    for key in ("object", "target"):
+        name = params.get(key)
+        if not isinstance(name, str) or name not in env.objects:
+            continue
+        o = env.objects[name]
+        if name == world.held:
+            loc = params.get("location", "original" if key == "object" and params.get("target") is None else None)
+            if loc == "original":
+                p = world.origins[name].p
+                out.append(ReachTarget(name + "@origin", (float(p[0]), float(p[1]), 0.0), o.geometry.height))
+            elif loc == "pose" and isinstance(params.get("pose"), (list, tuple)) and len(params["pose"]) >= 2:
+                xy = params["pose"]
+                out.append(ReachTarget(name + "@pose", (float(xy[0]), float(xy[1]), 0.0), o.geometry.height))
+            continue
+        p = o.pose().p
+        out.append(ReachTarget(name, (float(p[0]), float(p[1]), float(p[2])), o.geometry.height))
+    return out
+
+
+class OutOfReach(Exception):
+    """No stand-off beside the table reaches every target."""
+
+
+class StandPlanner:
+    """Chooses stand-offs for a mobile robot in ``world`` and drives there."""
+
+    def __init__(self, world: "SimWorld"):
+        self.world = world
+        self.robot = world.robot
+        self.at_table = False
+        self.drives = 0
+        self.drive_time_s = 0.0
+        self.log: list[dict[str, Any]] = []
+        self._reach_cache: dict[tuple, bool] = {}
+
+    # ------------------------------------------------------------------ candidates
+    def candidates(self, toward: np.ndarray) -> list[Pose]:
+        """Stand-off base poses around the table (world), each facing the table and turned
+        toward the point ``toward`` (x, y)."""
+        t = self.world.spec.table
+        cx, cy = t.center
+        hx, hy = t.size[0] / 2, t.size[1] / 2
+        z = self.robot.base.floor_z
+        out = []
+        for side in range(4):
+            # side 0: -x edge (facing +x), 1: +x, 2: -y, 3: +y
+            along_half = hy if side < 2 else hx
+            n = max(int((along_half - CORNER_CLEARANCE) // STEP), 0)
+            for k in range(-n, n + 1):
+                s = k * STEP
+                for d in self.robot.base.standoff:
+                    if side == 0:
+                        x, y = cx - hx - d, cy + s
+                    elif side == 1:
+                        x, y = cx + hx + d, cy + s
+                    elif side == 2:
+                        x, y = cx + s, cy - hy - d
+                    else:
+                        x, y = cx + s, cy + hy + d
+                    face = (0.0, math.pi, math.pi / 2, -math.pi / 2)[side]
+                    to = math.atan2(toward[1] - y, toward[0] - x)
+                    dyaw = (to - face + math.pi) % (2 * math.pi) - math.pi
+                    yaw = face + float(np.clip(dyaw, -0.6, 0.6))
+                    out.append(Pose.from_pq([x, y, z], yaw_quat(yaw)))
+        return out
+
+    # ------------------------------------------------------------------ reach
+    def _shoulder(self, base: Pose) -> np.ndarray:
+        return np.asarray(base.p[:2])
+
+    def reaches(self, base: Pose, target: ReachTarget) -> bool:
+        """Whether the torso and arm reach ``target`` from ``base``: a horizontal grasp from the
+        robot's side at the object's mid-height, or one from above (IK, collision-free against
+        the table and the robot itself)."""
+        key = (round(base.p[0], 3), round(base.p[1], 3), round(float(base.q[3]), 4), round(float(base.q[0]), 4),
+               target.name, round(target.position[0], 3), round(target.position[1], 3))
+        if key in self._reach_cache:
+            return self._reach_cache[key]
+        pl = self.world.planner
+        old = pl.base_pose
+        pl.set_base(base)
+        try:
+            ok = any(pl.ik(pose, pl.home, restarts=3, ignore=("scene", *self.world.env.objects),
+                           max_solutions=1)[0] is not None for pose in self._probe_poses(base, target))
+        finally:
+            pl.set_base(old)
+        self._reach_cache[key] = ok
+        return ok
+
+    def _probe_poses(self, base: Pose, t: ReachTarget) -> list[Pose]:
+        from pbd_bt.execute.sim.jobs.base import frame_quat
+
+        p = np.asarray(t.position, dtype=float)
+        d = p[:2] - np.asarray(base.p[:2])
+        d = np.array([*(d / (np.linalg.norm(d) + 1e-9)), 0.0])
+        side = Pose.from_pq([p[0], p[1], p[2] + min(0.5 * t.height, 0.10)],
+                            frame_quat(d, np.cross([0.0, 0.0, 1.0], d)))
+        top = Pose.from_pq([p[0], p[1], p[2] + t.height + 0.02], frame_quat(np.array([0.0, 0.0, -1.0]), d))
+        return [side, top]
+
+    def reaches_all(self, base: Pose, targets: Iterable[ReachTarget]) -> bool:
+        return all(self.reaches(base, t) for t in targets)
+
+    def choose(self, targets: list[ReachTarget]) -> Pose:
+        """The best stand-off for ``targets`` (see the module docstring); :class:`OutOfReach`."""
+        pts = np.array([t.position[:2] for t in targets]) if targets else np.zeros((1, 2))
+        centroid = pts.mean(axis=0)
+        here = np.asarray(self.world.env.base_pose.p[:2])
+        reach = self.robot.base.reach
+        scored = []
+        for c in self.candidates(centroid):
+            dist = np.linalg.norm(pts - np.asarray(c.p[:2]), axis=1)
+            if np.any(dist > reach):
+                continue
+            # prefer targets at a comfortable ~70 % of the reach, then a short drive
+            pre = float(np.sum((dist / reach - 0.7) ** 2)) + 0.1 * float(np.linalg.norm(np.asarray(c.p[:2]) - here))
+            scored.append((pre, c))
+        scored.sort(key=lambda x: x[0])
+        names = {t.name for t in targets}
+        others = [ReachTarget(n, tuple(float(v) for v in o.pose().p), o.geometry.height)
+                  for n, o in self.world.env.objects.items() if n not in names and n != self.world.held]
+        best = None
+        for i, (pre, c) in enumerate(scored[:MAX_CHECKED]):
+            if not self.reaches_all(c, targets):
+                continue
+            n_other = sum(1 for o in others if np.linalg.norm(np.asarray(o.position[:2]) - np.asarray(c.p[:2])) <= reach
+                          and self.reaches(c, o))
+            key = (-n_other, pre)
+            if best is None or key < best[0]:
+                best = (key, c)
+            if n_other == len(others):
+                break
+        if best is None:
+            raise OutOfReach(f"no stand-off beside the table reaches {', '.join(sorted(names))} "
+                             f"({len(scored)} candidates within {reach:.2f} m, {min(len(scored), MAX_CHECKED)} IK-checked)")
+        return best[1]
+
+    # ------------------------------------------------------------------ the step before a job
+    def prepare(self, job: Any) -> Generator[None, None, None]:
+        """Before ``job`` runs: stay if the stand reaches its targets, else choose and drive."""
+        from pbd_bt.execute.sim.jobs.base import JobFailed
+        from pbd_bt.execute.world import FailureReason
+
+        w = self.world
+        targets = reach_targets(w, job.params)
+        if not targets:
+            return
+        w.sync_planner()
+        here = w.env.base_pose
+        if self.at_table and self.reaches_all(here, targets):
+            self._look(targets)
+            return
+        job.phase = "stand"
+        try:
+            goal = job.timed_plan(self.choose, targets)
+        except OutOfReach as e:
+            raise JobFailed(FailureReason.OUT_OF_REACH, f"{job.skill}: {e}") from None
+        yield from self.drive(job, goal)
+        self._look(targets)
+
+    def _look(self, targets: list[ReachTarget]) -> None:
+        p = np.mean([t.position for t in targets], axis=0)
+        self.world.env.look_at([p[0], p[1], p[2] + 0.05])
+
+    # ------------------------------------------------------------------ driving
+    def route(self, a: Pose, b: Pose) -> list[np.ndarray]:
+        """Planar waypoints (x, y, yaw) from base pose ``a`` to ``b``: out to the ring, along it
+        (through its corners), in."""
+        t = self.world.spec.table
+        c = np.asarray(t.center, dtype=float)
+        h = np.asarray(t.size, dtype=float) / 2 + RING
+
+        def q(p: Pose) -> np.ndarray:
+            R = quat_to_mat(p.q)
+            return np.array([float(p.p[0]), float(p.p[1]), math.atan2(R[1, 0], R[0, 0])])
+
+        qa, qb = q(a), q(b)
+        qb[2] = qa[2] + (qb[2] - qa[2] + math.pi) % (2 * math.pi) - math.pi
+
+        def to_ring(v: np.ndarray) -> np.ndarray:
+            rel = v[:2] - c
+            # out along the normal of the nearest side
+            k = int(np.argmax(np.abs(rel) / (h - RING)))
+            out = v.copy()
+            out[k] = c[k] + math.copysign(h[k], rel[k])
+            return out
+
+        def side(v: np.ndarray) -> tuple[int, float]:
+            rel = v[:2] - c
+            k = int(np.argmax(np.abs(rel) / (h - RING)))
+            return k, math.copysign(1.0, rel[k])
+
+        if side(qa) == side(qb):
+            return [qa, qb]
+        ra, rb = to_ring(qa), to_ring(qb)
+        pts = [qa, ra]
+        ka, sa = side(qa)
+        kb, sb = side(qb)
+        if ka != kb:  # adjacent sides: one corner
+            corner = ra.copy()
+            corner[kb] = c[kb] + sb * h[kb]
+            pts.append(corner)
+        else:  # opposite sides: two corners, around the shorter way
+            o = 1 - ka
+            s = 1.0 if (ra[o] + rb[o]) / 2 >= c[o] else -1.0
+            c1, c2 = ra.copy(), rb.copy()
+            c1[o] = c2[o] = c[o] + s * h[o]
+            pts += [c1, c2]
+        pts += [rb, qb]
+        # yaw: turn while on the ring legs, toward the final heading
+        n = len(pts)
+        for i in range(n):
+            pts[i] = pts[i].copy()
+            pts[i][2] = qa[2] + (qb[2] - qa[2]) * (i / (n - 1))
+        return pts
+
+    def drive(self, job: Any, goal: Pose) -> Generator[None, None, None]:
+        """Drive the base to ``goal`` along :meth:`route`, the arm holding still (or first at rest)."""
+        from pbd_bt.execute.sim.jobs.base import JobFailed
+        from pbd_bt.execute.sim.timing import Limits, time_parametrize
+        from pbd_bt.execute.world import FailureReason
+
+        w = self.world
+        env = w.env
+        pl = w.planner
+        pts = self.route(env.base_pose, goal)
+        q_arm = job.arm_q()
+        if not self._sweep_free(pts, q_arm):
+            job.phase = "stow"
+            res = job.timed_plan(pl.plan, q_arm, pl.home)
+            if res.status != "ok" or res.path is None:
+                raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base")
+            for tp in job.timed_checked(res.path):
+                yield from job.follow(tp)
+            q_arm = job.arm_q()
+            if not self._sweep_free(pts, q_arm):
+                raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: the base cannot drive to its stand-off "
+                                                       "without hitting something")
+        job.phase = "drive"
+        b = self.robot.base
+        lim = Limits(np.array([b.vel[0], b.vel[0], b.vel[1]]), np.array([b.acc[0], b.acc[0], b.acc[1]]))
+        t0 = env.time
+        for qa, qb in zip(pts[:-1], pts[1:]):
+            if np.max(np.abs(qb - qa)) < 1e-6:
+                continue
+            tp = job.timed_plan(time_parametrize, np.array([qa, qb]), lim)
+            dt = env.timestep
+            n = int(math.ceil(tp.duration / dt)) + 1
+            ts = (np.arange(n) + 1) * dt
+            Q, QD = tp.q_many(ts), tp.qd_many(ts)
+            for k in range(n):
+                env.base_target = Q[k]
+                env.base_vel_target = QD[k]
+                w.step()
+                yield
+            env.base_target = qb.copy()
+            env.base_vel_target = np.zeros(3)
+        # settle: the base joints at their targets
+        for _ in range(int(0.3 / env.timestep)):
+            if np.max(np.abs(env.base_q() - env.base_target)) < 1e-3:
+                break
+            w.step()
+            yield
+        pl.set_base(env.base_pose)
+        w.sync_planner()
+        self.at_table = True
+        self.drives += 1
+        self.drive_time_s += env.time - t0
+        self.log.append({"job": job.skill, "stand": [round(float(v), 3) for v in env.base_q()],
+                         "drive_s": round(env.time - t0, 3)})
+        job.metrics["base_drive_s"] = round(job.metrics.get("base_drive_s", 0.0) + env.time - t0, 6)
+
+    def _sweep_free(self, pts: list[np.ndarray], q_arm: np.ndarray) -> bool:
+        """Whether the arm at ``q_arm`` (and what it holds) hits nothing while the base follows
+        the polyline ``pts`` (checked every 5 cm / 0.1 rad)."""
+        pl = self.world.planner
+        old = pl.base_pose
+        z = self.robot.base.floor_z
+        try:
+            for qa, qb in zip(pts[:-1], pts[1:]):
+                n = max(int(math.ceil(max(np.linalg.norm(qb[:2] - qa[:2]) / 0.05, abs(qb[2] - qa[2]) / 0.1))), 1)
+                for k in range(n + 1):
+                    v = qa + (qb - qa) * (k / n)
+                    pl.set_base(Pose.from_pq([v[0], v[1], z], yaw_quat(float(v[2]))))
+                    if pl.collisions(q_arm):
+                        return False
+        finally:
+            pl.set_base(old)
+        return True
