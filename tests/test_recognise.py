@@ -130,10 +130,17 @@ def test_a_one_frame_jump_of_the_box_is_no_lift(ontology):
         assert (lift_height(fd2, "cup_1", 20, 100) >= fd2.rise_for("cup_1")) is lifted, frames
 
 
-def test_unknown_objects_are_ignored_with_a_warning(ontology, capsys):
+def test_unknown_objects_become_generic_handled_objects(ontology, capsys):
+    """A name no ontology label and no WordNet sense knows is not dropped (issue 10): it is a
+    generic handled object - its pick and place are recognised, but it is no pour source."""
     demo, gt = make_demo(Script(active_label="frobnicator"))
     rec = recognise(demo, ontology)
-    assert rec.sequence.actions == ()
+    kinds = sorted({a.action for a in rec.sequence.actions})
+    assert kinds == ["pick", "place"], rec.sequence.describe()
+    assert rec.scene.objects["frobnicator_1"].cls == "HandledObject"
+    m = rec.sequence.extra["name_mappings"]["frobnicator_1"]
+    assert m["class"] == "HandledObject" and m["via"] == "generic" and m["confidence"] < 0.5
+    assert rec.sequence.to_json()["name_mappings"]["frobnicator_1"]["class"] == "HandledObject"
     assert "frobnicator" in capsys.readouterr().err
 
 

@@ -37,11 +37,14 @@ import tempfile
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
 
 from pbd_bt.errors import InputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pbd_bt.knowledge.names import NameMapping
 
 __all__ = ["DEFAULT_ONTOLOGY", "DEFAULT_CLASS_MAP", "Ontology", "OntologyError", "Substitute",
            "owlapi_subsumptions", "clear_cache"]
@@ -74,7 +77,7 @@ _ROLES = (ACTIVE, PASSIVE)
 
 CLASS_MAP_FORMAT = "pbd_bt.class_map/1"
 # Bump when the content of _Tables changes, so stale disk-cache entries are ignored.
-_TABLES_VERSION = 1
+_TABLES_VERSION = 2
 _JAVA_HINT = "install a Java runtime, e.g. apt-get install default-jre-headless"
 
 
@@ -146,6 +149,11 @@ class _Tables:
     defined: tuple[str, ...]
     reasoned: bool
     reasoning_s: float | None
+    #: class -> every rdfs:label and skos:altLabel (synonyms an editor adds in Protégé)
+    synonyms: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: class -> WordNet 3.0 noun senses it stands for (``wordnetSense`` annotations, nltk-style
+    #: ``plant.n.02``), for the open-vocabulary name mapping (:mod:`pbd_bt.knowledge.names`)
+    wordnet: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         """JSON-able form for the disk cache."""
@@ -162,6 +170,8 @@ class _Tables:
             "defined": list(self.defined),
             "reasoned": self.reasoned,
             "reasoning_s": self.reasoning_s,
+            "synonyms": {k: list(v) for k, v in self.synonyms.items()},
+            "wordnet": {k: list(v) for k, v in self.wordnet.items()},
         }
 
     @classmethod
@@ -178,6 +188,8 @@ class _Tables:
             labels=dict(d["labels"]),
             comments=dict(d["comments"]),
             affordance_names=tuple(d["affordance_names"]),
+            synonyms={k: tuple(v) for k, v in d["synonyms"].items()},
+            wordnet={k: tuple(v) for k, v in d["wordnet"].items()},
             defined=tuple(d["defined"]),
             reasoned=bool(d["reasoned"]),
             reasoning_s=d["reasoning_s"],
@@ -299,6 +311,7 @@ def _build_tables(path: Path, reason: bool) -> _Tables:
         labels = {n: _first_text(c.label) or n for n, c in by_name.items()}
         labels.update({aff_names[n]: _first_text(i.label) or aff_names[n] for n, i in individuals.items()})
         comments = {n: t for n, c in by_name.items() if (t := _first_text(c.comment))}
+        synonyms, wordnet = _synonyms_and_senses(world, by_name, objects)
 
         if not reason:
             active = frozenset(n for n in taxonomy if ACTIVE in asserted_ancestors(n))
@@ -312,7 +325,8 @@ def _build_tables(path: Path, reason: bool) -> _Tables:
             return _Tables(parents=parents, active=active, passive=passive,
                            affordances={n: structural_aff[n] for n in taxonomy}, inferred=inferred,
                            labels=labels, comments=comments, affordance_names=tuple(sorted(aff_names.values())),
-                           defined=tuple(defined), reasoned=False, reasoning_s=None)
+                           defined=tuple(defined), reasoned=False, reasoning_s=None,
+                           synonyms=synonyms, wordnet=wordnet)
 
         # One probe class per affordance, "≡ hasAffordance value a", in a separate ontology of the
         # same world: after reasoning, C is under probe(a) iff C affords a by *any* axiom — the
@@ -373,12 +387,42 @@ def _build_tables(path: Path, reason: bool) -> _Tables:
             affordances={n: frozenset(probe_names[a] for a in inferred_anc[n] if a in probe_names) for n in taxonomy},
             inferred={n: frozenset(d for d in defined if d in inferred_anc[n]) for n in taxonomy},
             labels=labels, comments=comments, affordance_names=tuple(sorted(aff_names.values())),
-            defined=tuple(defined), reasoned=True, reasoning_s=reasoning_s)
+            defined=tuple(defined), reasoned=True, reasoning_s=reasoning_s,
+            synonyms=synonyms, wordnet=wordnet)
     finally:
         try:
             world.close()
         except Exception:  # closing an in-memory World only frees memory; never mask the real error
             pass
+
+
+SKOS_ALT_LABEL = "http://www.w3.org/2004/02/skos/core#altLabel"
+WORDNET_SENSE = "wordnetSense"  # annotation property (IRI fragment) of the ontology's own namespace
+_SENSE_RE = re.compile(r"^[a-z0-9_.'\-]+\.n\.\d{2}$")
+
+
+def _synonyms_and_senses(world: Any, by_name: Mapping[str, Any], objects: Iterable[str]
+                         ) -> tuple[dict[str, tuple[str, ...]], dict[str, tuple[str, ...]]]:
+    """Every rdfs:label and skos:altLabel of each object class, and its ``wordnetSense`` values."""
+    alt = world[SKOS_ALT_LABEL]
+    sense_prop = next((p for p in world.annotation_properties() if p.name == WORDNET_SENSE), None)
+    synonyms: dict[str, tuple[str, ...]] = {}
+    senses: dict[str, tuple[str, ...]] = {}
+    for n in objects:
+        c = by_name[n]
+        names = [str(v) for v in c.label]
+        if alt is not None:
+            names += [str(v) for v in alt[c]]
+        synonyms[n] = tuple(dict.fromkeys(x.strip() for x in names if str(x).strip()))
+        if sense_prop is not None:
+            vals = tuple(str(v).strip() for v in sense_prop[c])
+            bad = [v for v in vals if not _SENSE_RE.match(v)]
+            if bad:
+                raise OntologyError(f"class {n}: wordnetSense {bad[0]!r} is not a WordNet noun sense",
+                                    expected="lemma.n.NN, e.g. plant.n.02")
+            if vals:
+                senses[n] = vals
+    return synonyms, senses
 
 
 def _check_xml(path: Path) -> None:
@@ -664,6 +708,9 @@ class Ontology:
             add(n, n, "class name")
         for n in tables.parents:
             add(tables.labels.get(n, n), n, "rdfs:label")
+        for n in tables.parents:
+            for syn in tables.synonyms.get(n, ()):
+                add(syn, n, "rdfs:label/skos:altLabel")
         if cmap is not None:
             for alias, target, line in _read_class_map(cmap):
                 if target not in tables.parents:
@@ -690,6 +737,8 @@ class Ontology:
             return None
         if name in self._resolved:
             return self._resolved[name]
+        if _norm(name) in {_norm(r) for r in (*_ROLES, *self._t.defined)}:
+            return None  # a role or defined class is no object class (not even by its last word)
         result = self._lookup(name)
         if result is None:
             m = _INSTANCE_SUFFIX.match(name.strip())
@@ -705,6 +754,23 @@ class Ontology:
         if len(self._resolved) < 10_000:  # names come from a finite detector vocabulary
             self._resolved[name] = result
         return result
+
+    def map_name(self, name: str) -> "NameMapping":
+        """Open-vocabulary mapping of any name (:mod:`pbd_bt.knowledge.names`): the ontology's
+        own names and synonyms, then WordNet 3.0 hypernyms, else the generic ``HandledObject``;
+        with the path and a confidence."""
+        mapper = self.__dict__.get("_mapper")
+        if mapper is None:
+            from pbd_bt.knowledge.names import NameMapper
+            mapper = self.__dict__.setdefault("_mapper", NameMapper(self))
+        return mapper.map(name)
+
+    def resolve_open(self, name: str) -> str | None:
+        """:meth:`map_name`'s class: never None for a handled thing (the generic class at
+        worst); None only for names WordNet places under people, animals, furniture, ..."""
+        if not isinstance(name, str):
+            return None
+        return self.resolve(name) or self.map_name(name).cls
 
     def _lookup(self, name: str) -> str | None:
         return self._index.get(_norm(name))

@@ -234,6 +234,23 @@ class FrameData:
         ax = int(np.argmax(np.abs(up)))
         return -b[:, d + ax] if up[ax] < 0 else b[:, ax]
 
+    def has_orientation(self, obj: str) -> bool:
+        """Whether ``obj``'s box can show a rotation: its shape changes at all over the
+        demonstration. A tracker's or a camera's boxes always do; boxes of a fixed size centred
+        on a tracked point (motion capture without rotations) never do, and then C10 from the
+        box is undecidable rather than false."""
+        key = ("has_orientation", obj)
+        if key not in self._cache:
+            size = self.demo.objects[obj].size()
+            size = size[np.isfinite(size).all(axis=1)]
+            if len(size) < 2:
+                self._cache[key] = True  # too little data to tell: keep the paper's test
+            else:
+                ref = np.median(size, axis=0)
+                scale = max(float(np.linalg.norm(ref)), 1e-12)
+                self._cache[key] = bool(np.max(np.abs(size - ref)) > 1e-4 * scale)
+        return self._cache[key]
+
     def diagonal_angle(self, obj: str) -> np.ndarray:
         """(F,) elevation angle (deg) of the box diagonal v: atan2(vertical, horizontal extent).
 
@@ -388,14 +405,47 @@ class C10Rotated(Constraint):
     roles = ("o",)
     description = "rotation: the box diagonal's angle differs from its resting angle by > σ_angle"
 
-    def evaluate(self, fd, *, o, h=None, **_):
-        ang = fd.diagonal_angle(o)
-        ref = float(diagonal_angle(fd.scene.rest[o][None], fd.scene.up)[0])
-        with np.errstate(invalid="ignore"):
-            out = np.abs(ang - ref) > fd.params.sigma_angle_deg
+    def evaluate(self, fd, *, o, h=None, p=None, **_):
+        if fd.has_orientation(o):
+            ang = fd.diagonal_angle(o)
+            ref = float(diagonal_angle(fd.scene.rest[o][None], fd.scene.up)[0])
+            with np.errstate(invalid="ignore"):
+                out = np.abs(ang - ref) > fd.params.sigma_angle_deg
+        elif p is not None and fd.params.pour_without_rotation == "dwell":
+            # boxes that never change shape carry no orientation (motion capture with the
+            # rotation dropped): the container dwelling at the target's opening stands in for
+            # the tilt (C10d)
+            out = fd.eval("C10d", o=o, p=p).copy()
+        else:
+            out = np.zeros(fd.n, bool)
         if h is not None and h in fd.hand_roll:
             out |= hand_turned(fd, h, o)
         return out
+
+
+@dataclass(frozen=True)
+class C10dDwellAtOpening(Constraint):
+    """Pour evidence without orientation: the held object's centre is over the target's
+    opening - horizontally within the target's box (half its smaller horizontal side from the
+    target's centre) and higher than the target's centre - and stays there for at least
+    ``dwell_s`` (a container carried across the target passes, a pouring one dwells)."""
+
+    id = "C10d"
+    roles = ("o", "p")
+    description = "the object dwells over the target's opening (pour evidence when boxes carry no rotation)"
+
+    def evaluate(self, fd, *, o, p, **_):
+        up = fd.scene.up
+        ho, xo = vertical_split(fd.centroids[o], up)
+        hp, xp = vertical_split(fd.centroids[p], up)
+        bp = fd.boxes[p]
+        d = bp.shape[1] // 2
+        horiz_axes = np.abs(up) < 0.5
+        radius = 0.5 * np.min((bp[:, d:] - bp[:, :d])[:, horiz_axes], axis=1)
+        with np.errstate(invalid="ignore"):
+            over = (np.linalg.norm(xo - xp, axis=1) <= radius) & (ho > hp)
+        dwell = max(1, int(round(fd.params.dwell_s * fd.demo.fps)))
+        return min_run(close_gaps(over, fd.gap), dwell)
 
 
 def hand_turned(fd: FrameData, h: str, o: str) -> np.ndarray:
@@ -502,5 +552,6 @@ class Moving(Constraint):
 #: name -> factory(params_from_definition) for action definitions
 CONSTRAINTS: dict[str, Callable[..., Constraint]] = {
     c.id: c for c in (C1Active, C2Passive, C3ActiveAffords, C4PassiveAffords, C5Near, C6Far,
-                      C7NearLong, C8FarLong, C9MovesWithHand, C10Rotated, C11OnTable, C12Above, Moving)
+                      C7NearLong, C8FarLong, C9MovesWithHand, C10Rotated, C10dDwellAtOpening, C11OnTable,
+                      C12Above, Moving)
 }

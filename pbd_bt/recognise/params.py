@@ -69,6 +69,13 @@ class Params:
     #: emptying), which an axis-aligned box cannot show (upside down it has its upright shape).
     #: Reaching and carrying turn a hand by up to ~80 degrees on the real clips, hence the margin.
     hand_roll_deg: float = 120.0
+    #: C10d (pour evidence where boxes carry no rotation): the held container dwells over the
+    #: target's opening for at least this long (s). Pours of the motion-capture dev takes last
+    #: 3-5 s; carrying a bottle across a bowl takes well under a second.
+    dwell_s: float = 1.0
+    #: Where boxes carry no rotation: ``dwell`` (C10d stands in for C10) or ``none`` (C10 is
+    #: false, the paper's rule as published).
+    pour_without_rotation: str = "dwell"
     #: C12 "x_active ≈ x_passive": horizontal gap between the boxes (box mode) or between the
     #: centroids (centroid mode) within sigma_above; 3D metres / 2D relative to s.
     sigma_above_m: float = 0.10
@@ -130,6 +137,9 @@ class Params:
         params = cls(**values)
         if params.distance not in ("box", "centroid"):
             raise InputError(f"distance must be 'box' or 'centroid', got {params.distance!r}", path=str(p))
+        if params.pour_without_rotation not in ("dwell", "none"):
+            raise InputError(f"pour_without_rotation must be 'dwell' or 'none', got {params.pour_without_rotation!r}",
+                             path=str(p))
         if params.on_table not in ("bottom", "centroid"):
             raise InputError(f"on_table must be 'bottom' or 'centroid', got {params.on_table!r}", path=str(p))
         return params
@@ -144,4 +154,5 @@ class Params:
 #: The paper's rules as published: hand-to-centroid distance, fixed thresholds.
 #: th_d is larger than the improved recogniser's because it is measured to the centroid: a hand
 #: grasping a cup is about half the cup's width plus the wrist's offset from the centroid.
-PAPER_BASELINE = Params(distance="centroid", on_table="centroid", th_d_m=0.12, th_d_rel=0.6, stitch_ids=False)
+PAPER_BASELINE = Params(distance="centroid", on_table="centroid", th_d_m=0.12, th_d_rel=0.6, stitch_ids=False,
+                        pour_without_rotation="none")

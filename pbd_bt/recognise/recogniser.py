@@ -461,6 +461,10 @@ def _during(fd: FrameData, ep: Episode, d: ActionDef, hands_eps: Sequence[Episod
             cons = d.object.constraint_ids("object") + (d.target.constraint_ids("target") if d.target else [])
             cons += ["C9"] if "C9" not in d.frame_constraints else []
             cons += list(d.frame_constraints) + [cid for cid, _ in d.coverage if cid not in d.frame_constraints]
+            if "C10" in cons and p is not None and not fd.has_orientation(ep.obj) \
+                    and fd.params.pour_without_rotation == "dwell":
+                # the evidence for the tilt was the dwell over the opening: say so
+                cons.append("C10d")
             conf = float(np.clip(0.7 + 0.3 * (np.mean(scores) if scores else 1.0), 0, 1))
             acts.append(Action(d.name, ep.hand, ep.obj, p, int(s + a), int(s + b), round(conf, 3),
                                tuple(dict.fromkeys(cons))))
@@ -607,5 +611,6 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
     activities = match_activities(actions, rules, is_a)
     seq = ActionSequence(source=demo.source, fps=demo.fps, actions=tuple(actions),
                          activities=tuple(activities),
-                         objects={k: v.cls for k, v in scene.objects.items()})
+                         objects={k: v.cls for k, v in scene.objects.items()},
+                         extra={"name_mappings": dict(scene.name_mappings)} if scene.name_mappings else {})
     return Recognition(seq, scene, fd, episodes, rejected)

@@ -57,6 +57,9 @@ class SceneAnalysis:
     scale: float
     up: np.ndarray
     warnings: tuple[str, ...] = field(default_factory=tuple)
+    #: instance -> how its label was mapped to a class when the ontology does not name it
+    #: (:meth:`pbd_bt.knowledge.names.NameMapping.to_json`): open-vocabulary names
+    name_mappings: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
 
     @property
     def active(self) -> list[str]:
@@ -169,12 +172,22 @@ def analyse_scene(demo: Demonstration, ontology: _Knowledge | None, params: Para
     up = demo.up_vector
     warnings: list[str] = []
     infos: dict[str, ObjectInfo] = {}
+    mappings: dict[str, Mapping[str, object]] = {}
+    mapper = getattr(ontology, "map_name", None)
     for inst, track in demo.objects.items():
         cls = None
         if ontology is not None:
             cls = ontology.resolve(track.label) or ontology.resolve(inst)
+        if cls is None and mapper is not None:
+            # a name the ontology lacks (an annotator's "stapler", another detector's class):
+            # the nearest class through WordNet, else a generic handled object - never dropped
+            m = mapper(track.label)
+            mappings[inst] = m.to_json()
+            cls = m.cls
+            warnings.append(f"object {inst!r}: label {m.describe()}")
         if cls is None:
-            warnings.append(f"object {inst!r} (label {track.label!r}) is not in the ontology: ignored")
+            why = "not a handled object" if inst in mappings else "is not in the ontology"
+            warnings.append(f"object {inst!r} (label {track.label!r}) {why}: ignored")
             infos[inst] = ObjectInfo(inst, track.label, None, False, frozenset())
         else:
             infos[inst] = ObjectInfo(inst, track.label, cls, bool(ontology.g_m(cls)),
@@ -228,4 +241,4 @@ def analyse_scene(demo: Demonstration, ontology: _Knowledge | None, params: Para
             warnings.append("too few objects at rest to fit the table plane: using the up axis")
     for w in warnings:
         print(f"pbd-bt: warning: {demo.source}: {w}", file=sys.stderr)
-    return SceneAnalysis(infos, table, table_height, rest, normal, scale, up, tuple(warnings))
+    return SceneAnalysis(infos, table, table_height, rest, normal, scale, up, tuple(warnings), mappings)
