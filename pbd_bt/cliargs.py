@@ -16,8 +16,9 @@ def number(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
            integer: bool = False, what: str = "") -> Callable[[str], float | int]:
     """An argparse ``type=``: a finite float (or int) in [lo, hi] (``lo_open``: (lo, hi])."""
     kind = "an integer" if integer else "a number"
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
+    fmt = (lambda v: str(int(v))) if integer else (lambda v: f"{v:g}")
+    lo_s = "-inf" if lo is None else fmt(lo)
+    hi_s = "inf" if hi is None else fmt(hi)
     rng = f"{'(' if lo_open else '['}{lo_s}, {hi_s}]"
     desc = f"{kind} in {rng}" if lo is not None or hi is not None else kind
 

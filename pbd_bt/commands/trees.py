@@ -11,6 +11,8 @@ import importlib.util
 import sys
 from typing import Any
 
+from pbd_bt import cliargs
+
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -39,16 +41,16 @@ def register(subparsers: Any) -> None:
     p.add_argument("--remove", action="append", default=[], metavar="OBJECT",
                    help="simulation: leave OBJECT out of the scene (repeatable); objects of the tree "
                         "the scene lacks are re-grounded to substitutes through the ontology")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed (mock: random failures; simulation: scene randomisation)")
+    p.add_argument("--seed", type=cliargs.seed, default=0,
+                   help="seed 0..2**31-1 (mock: random failures; simulation: scene randomisation)")
     p.add_argument("--fail", action="append", default=[], metavar="NODE=REASON",
                    help="inject one failure into a node or skill, e.g. grasp_can=grasp_lost "
                         "(NODE=REASON*N for N attempts, *all for every attempt); repeatable")
-    p.add_argument("--fail-rate", type=float, default=0.0, metavar="P",
+    p.add_argument("--fail-rate", type=cliargs.fraction(), default=0.0, metavar="P",
                    help="fail each job with probability P (mock; drawn from --seed)")
-    p.add_argument("--ticks-per-job", type=int, default=3, metavar="N",
+    p.add_argument("--ticks-per-job", type=cliargs.positive_int(1_000_000), default=3, metavar="N",
                    help="mock: ticks each job takes (default 3)")
-    p.add_argument("--max-ticks", type=int, default=None, metavar="N",
+    p.add_argument("--max-ticks", type=cliargs.positive_int(100_000_000), default=None, metavar="N",
                    help="tick budget (default: 1000 for --mock, the simulator's own otherwise)")
     p.add_argument("-o", "--output", "--report", dest="output", metavar="REPORT",
                    help="write the JSON report here (atomically)")
@@ -159,19 +161,22 @@ def cmd_show(args: argparse.Namespace) -> int:
     else:
         print(f"{spec.name}  ({count_nodes(spec)} nodes; skills: {', '.join(skills_used(spec))})")
         print(render_tree(spec))
-    for fmt, out in (("png", args.png), ("svg", args.svg)):
-        if not out:
-            continue
-        try:
-            graph = py_trees.display.dot_tree(root)
-            data = graph.create(format=fmt)
-        except Exception as exc:  # pydot raises several types when graphviz is missing/broken
-            raise InputError(f"cannot render {fmt} with graphviz ({type(exc).__name__}: {exc}); "
-                             f"install graphviz so that 'dot' is on PATH", path=out) from None
-        from pbd_bt.fileio import atomic_path
+    from pbd_bt.fileio import Outputs
 
-        with atomic_path(out) as tmp:
-            tmp.write_bytes(data)
+    written = []
+    with Outputs() as outputs:  # both pictures, or neither
+        for fmt, out in (("png", args.png), ("svg", args.svg)):
+            if not out:
+                continue
+            try:
+                graph = py_trees.display.dot_tree(root)
+                data = graph.create(format=fmt)
+            except Exception as exc:  # pydot raises several types when graphviz is missing/broken
+                raise InputError(f"cannot render {fmt} with graphviz ({type(exc).__name__}: {exc}); "
+                                 f"install graphviz so that 'dot' is on PATH", path=out) from None
+            outputs.bytes(out, data)
+            written.append(out)
+    for out in written:
         print(f"wrote {out}")
     return 0
 
@@ -197,6 +202,40 @@ def _parse_fail(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _check_fail_targets(spec: Any, fail: dict[str, Any], tree_path: str) -> None:
+    """Every ``--fail NODE=...`` must name a node or a skill of the tree: an unknown name would
+    inject nothing and the run would report a success it was not asked for."""
+    from pbd_bt.errors import InputError
+    from pbd_bt.reading import printable
+    from pbd_bt.tree.spec import definitions, iter_nodes, skills_used
+
+    names = {str(n.name) for _, root in definitions(spec) for n in iter_nodes(root)
+             if getattr(n, "name", None)}
+    skills = set(skills_used(spec))
+    for key in fail:
+        if key not in names and key not in skills:
+            import difflib
+            near = difflib.get_close_matches(key, sorted(names | skills), n=3)
+            raise InputError(f"--fail {printable(key)}: no node or skill of that name in the tree",
+                             path=tree_path, expected=("one of " + ", ".join(near)) if near
+                             else "a node name or skill name of the tree")
+
+
+def _write_run_outputs(report: Any, report_path: str, video_tmp: Any = None, video: str | None = None) -> None:
+    """The report and its status picture (and the run's video) as one transaction."""
+    from pbd_bt.fileio import Outputs
+    from pbd_bt.view.picture import picture_path, write_status_picture
+
+    data = report.to_json()
+    if video:
+        data["video"] = str(video)
+    with Outputs() as out:
+        out.json(report_path, data)
+        write_status_picture(data, out.path(picture_path(report_path)))
+    print(f"wrote {report_path}")
+    print(f"wrote {picture_path(report_path)}")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from pbd_bt.errors import InputError
 
@@ -220,12 +259,16 @@ def cmd_run(args: argparse.Namespace) -> int:
                     raise InputError(f"--remove {name}: no such object in the scene "
                                      f"(objects: {', '.join(scene.object_names())})", path=args.scene)
             extra["remove"] = args.remove
-        report = run_tree_file(args.tree, args.scene, seed=args.seed, video=args.video,
-                               report_path=args.output, **extra)
-        print(report.summary())
-        if args.output:
-            print(f"wrote {args.output}")
-            _write_picture(report, args.output)
+        from pbd_bt.fileio import Outputs
+        with Outputs() as video_out:  # the video is renamed into place only after the report
+            report = run_tree_file(args.tree, args.scene, seed=args.seed,
+                                   video=video_out.path(args.video) if args.video else None,
+                                   report_path=None, **extra)
+            print(report.summary())
+            if args.output:
+                _write_run_outputs(report, args.output, video=args.video)
+        if args.video:
+            print(f"wrote {args.video}")
         return 0 if report.succeeded else 1
     if args.video or args.remove:
         raise InputError("--video and --remove need a simulation run (--scene)")
@@ -239,25 +282,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not 0.0 <= args.fail_rate <= 1.0:
         raise InputError("--fail-rate must be in [0, 1]")
     spec = load_any(args.tree)
+    fail = _parse_fail(args.fail)
+    _check_fail_targets(spec, fail, args.tree)
     try:
-        report, _world = run_mock(spec, seed=args.seed, fail=_parse_fail(args.fail),
+        report, _world = run_mock(spec, seed=args.seed, fail=fail,
                                   fail_rate=args.fail_rate, ticks_per_job=args.ticks_per_job,
                                   max_ticks=args.max_ticks, source=args.tree)
     except ValueError as exc:  # bad --fail reasons
         raise InputError(str(exc)) from None
     print(report.summary())
     if args.output:
-        report.write(args.output)
-        print(f"wrote {args.output}")
-        _write_picture(report, args.output)
+        _write_run_outputs(report, args.output)
     return 0 if report.succeeded else 1
-
-
-def _write_picture(report: Any, report_path: str) -> None:
-    """Beside every written report: the tree with each node's final status and counts."""
-    from pbd_bt.view.picture import write_beside
-
-    print(f"wrote {write_beside(report.to_json(), report_path)}")
 
 
 def cmd_skills(args: argparse.Namespace) -> int:
