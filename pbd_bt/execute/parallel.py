@@ -298,6 +298,10 @@ def parse_batch(text: str, path: str = "<string>") -> BatchSpec:
     data, lines = load_yaml(text, path)
     if not isinstance(data, dict):
         raise InputError("a batch file is a mapping", path=path, line=1, expected=f"format: {BATCH_FORMAT}")
+    for key in data:  # an unknown key is reported at its own line
+        if key not in BATCH_SCHEMA["properties"]:
+            raise InputError(f"unknown key {key!r}", path=path, line=lines.get((key,)),
+                             expected="one of " + ", ".join(BATCH_SCHEMA["properties"]))
     validate_schema(data, BATCH_SCHEMA, path, lines=lines)
     base = Path(path).parent if path != "<string>" else Path(".")
 
