@@ -340,6 +340,8 @@ class IoUTracker:
         self._kind = {name.strip().lower(): grp[0] for grp in self.config.class_groups for name in grp}
         #: instance -> number of frames filled by the held-object model (after :meth:`tracks`)
         self.carried_frames: dict[str, int] = {}
+        #: instance -> (row, label of the box matched there) of its observed rows (after :meth:`tracks`)
+        self.observed: dict[str, list[tuple[int, str | None]]] = {}
 
     def _key(self, dets: Detections, i: int) -> str:
         """Tracking key: an explicit group, else the class's kind (its confusable-class group)."""
@@ -605,6 +607,7 @@ class IoUTracker:
         counters: dict[str, int] = {}
         out: dict[str, ObjectTrack] = {}
         self.carried_frames = {}
+        self.observed = {}
         for t in done:
             labels = [x for x in t.labels if x is not None]
             label = max(set(labels), key=labels.count)
@@ -616,6 +619,7 @@ class IoUTracker:
             box[t.rows] = np.stack(t.boxes)
             score[t.rows] = t.scores
             self.carried_frames[inst] = _fill_carried(t, box, cfg)
+            self.observed[inst] = list(zip(t.rows, t.labels))
             out[inst] = _finish_track(inst, label, box, score, cfg, frames)
         return out
 
@@ -767,6 +771,9 @@ class HandCandidate:
     #: the side is known for certain (a glove's colour), not a model's label that can flip
     #: (OpenPose and mediapipe confuse the sides now and then)
     side_certain: bool = False
+    #: (21, >=2) hand landmarks px (mediapipe order) or None: the hand's own region, which object
+    #: discovery masks out (:mod:`pbd_bt.observe.discovery`)
+    landmarks: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -94,7 +94,8 @@ class MediaPipeHands:
             says_right = (label == "Right") if self.mirrored else (label == "Left")
             right = score if says_right else 1.0 - score
             box = np.concatenate([pts[:, :2].min(0), pts[:, :2].max(0)])
-            out.append(HandCandidate(pts[0, :2].copy(), right, score, box, "mediapipe-hands", hand_roll(pts)))
+            out.append(HandCandidate(pts[0, :2].copy(), right, score, box, "mediapipe-hands", hand_roll(pts),
+                                     landmarks=pts[:, :2].copy()))
         return out
 
     def close(self) -> None:

@@ -1,0 +1,728 @@
+"""Class-agnostic discovery of the objects a hand handles, whatever their class.
+
+A COCO detector has no class for most of what people pick up (a carton, a cap, a set square, a
+screwdriver). :class:`ObjectDiscovery` finds them from three sources of evidence, each usable on
+its own (``DiscoveryConfig.sources``) so that each can be measured alone:
+
+``motion``
+    what moves with the hand and what changed where it stood: a background model of the scene
+    (per pixel, in the current image; learned only where no hand or arm is and nothing moves),
+    the frame's difference from it with the hands' own regions masked out (the convex hull of
+    the 21 hand landmarks, dilated, and the forearm behind the wrist) and shadows removed (darker
+    with the background's colour). The foreground touching a hand, ahead of its wrist, is what
+    the hand moves. A moving camera moves the whole image: the camera's motion between frames
+    (a similarity transform fitted by RANSAC to sparse optical flow of background corners, hands
+    and arms masked out) is applied to the background model before differencing, so only motion
+    *relative to the scene* counts, and a frame whose camera motion could not be fitted gives no
+    motion evidence;
+``proposals``
+    the class-agnostic Mobile Object Localizer on a square crop centred just ahead of each
+    landmark hand (``crop_scale`` x the hand's size), every ``propose_every``-th frame; boxes that
+    are clearly smaller than the crop and touch the hand are kept;
+``detector``
+    the object detector's boxes of any class (not ``person``, not the table) that touch a hand.
+
+Common to all: a box must touch a hand (``reach``), must not be the hand (IoU with the hand's
+box), must be seen *apart* from the hand (at least ``min_outside`` of its area outside the
+hand's box: an object seen only inside the hand starts nothing), must not be the arm (at most
+``max_arm_cover`` of it inside the forearm region) and must be object-sized (between
+``min_area`` and ``max_area`` hand areas). Candidates of one frame are merged (NMS) and tracked
+by :class:`~pbd_bt.observe.tracker.IoUTracker`, which also carries a lost held object with the
+hand and re-finds it.
+
+A track becomes a *discovered object* only when it was handled: a hand touched it on at least
+``min_hand_rows`` rows and it moved, relative to the scene, by at least ``min_travel`` of the
+hand's size. Each has a box per frame, its rest footprint before the pick (``rest_before``: the
+median box of its first still rows) and after the place (``rest_after``), and its appearance (a
+hue-saturation histogram from the frames it was seen apart from the hand, kept to re-find it:
+after the tracker loses it, a still box of the same appearance where it was put down continues
+it). It is named by the class of the detector boxes that overlap it (IoU >= ``name_iou`` on at
+least ``name_min_votes`` rows, scores >= the detector's start threshold, the majority class)
+when there are any, else it is ``object`` (instances ``object_1``, ``object_2``, ...). A
+discovered object that coincides with a track the detector already made is that track (no
+second instance); its rows the detector track lacks are filled from discovery.
+
+Everything is computed on frames downscaled to ``work_width`` px; boxes are returned in the
+frame's pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from pbd_bt.observe.demonstration import ObjectTrack
+from pbd_bt.observe.tracker import Detections, HandCandidate, IoUTracker, TrackerConfig, iou_matrix, nms
+
+SOURCES = ("motion", "proposals", "detector")
+#: detector classes that never are a handled object (the demonstrator, the support)
+NOT_OBJECTS = frozenset({"person", "dining table", "table", "bed", "couch", "chair", "bench", "tv", "refrigerator"})
+GENERIC_LABEL = "object"
+
+
+@dataclass(frozen=True)
+class DiscoveryConfig:
+    """Settings of :class:`ObjectDiscovery`. Sizes relative to the hand are to the hand box's
+    longer side (``hand size``) or area; pixel values are at ``work_width``."""
+
+    sources: tuple[str, ...] = SOURCES
+    work_width: int = 320            # px: frames are downscaled to this width for the motion model
+    # -- motion ------------------------------------------------------------------------------
+    fg_threshold: float = 28.0       # least colour difference (0-255, max over channels) from the background
+    learn_rate: float = 0.08         # background update where nothing moves and no hand is
+    absorb_frames: int = 12          # foreground still this long away from hands becomes background
+    still_threshold: float = 10.0    # colour change per frame under which a pixel is still
+    shadow_ratio: tuple[float, float] = (0.45, 0.92)  # a pixel this much darker than the background,
+    shadow_chroma: float = 0.07      # with its chromaticity within this, is a shadow
+    hand_dilate: float = 0.12        # hand hull dilation (x hand size) in the hand mask
+    arm_length: float = 4.0          # forearm region behind the wrist (x hand size)
+    arm_width: float = 0.6           # its half width (x hand size)
+    motion_window: float = 1.8       # foreground counted within this (x hand size) of the hand centre
+    min_camera_points: int = 25      # sparse flow points needed to fit the camera's motion
+    # -- proposals -------------------------------------------------------------------------------
+    localizer: str | None = None     # the Mobile Object Localizer ONNX file (proposals need it)
+    propose_every: int = 3           # run the localizer every N-th frame (per hand)
+    crop_scale: float = 3.0          # crop side (x hand size)
+    crop_ahead: float = 0.4          # crop centre ahead of the hand centre, towards the fingers (x hand size)
+    max_crop_fraction: float = 0.4   # proposals larger than this fraction of the crop are the scene, not an object
+    min_proposal_score: float = 0.2
+    # -- detector ----------------------------------------------------------------------------
+    min_detector_score: float = 0.15
+    # -- every candidate ---------------------------------------------------------------------
+    reach: float = 0.25              # box-to-hand-box gap (x hand size) for "touches the hand"
+    max_hand_iou: float = 0.5        # a box this like the hand's own box is the hand
+    min_outside: float = 0.35        # least fraction of the box outside the hand box ("seen apart")
+    max_arm_cover: float = 0.4       # most fraction of the box inside the forearm region
+    max_hand_cover: float = 0.45     # most fraction of the box inside the hand's own (landmark) region
+    proposals_per_hand: int = 2      # best proposals kept per hand and frame
+    min_area: float = 0.12           # object box area bounds (x hand box area)
+    max_area: float = 8.0
+    # -- tracks ------------------------------------------------------------------------------
+    min_rows: int = 4                # least observed rows of a discovered object
+    min_hand_rows: int = 3           # rows a hand touched it
+    min_travel: float = 0.6          # least travel relative to the scene (x median hand size)
+    still_motion: float = 0.02       # rest: centre moves less than this fraction of the box diagonal per frame
+    name_iou: float = 0.4
+    name_min_votes: int = 3
+    name_min_score: float = 0.3
+    min_footprint_change: float = 0.3  # fraction of its footprint that must change when it leaves / arrives
+    min_footprint_visible: float = 0.3  # ... measured on frames where this fraction of it is not hand or arm
+    max_rest_change: float = 0.2     # rest fill: the footprint still looks as it did (changed fraction under this)
+    same_track_iou: float = 0.4      # a discovered object this close to a detector track (on most rows) is it
+    tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(
+        score_threshold=0.05, min_hits=2, max_age=10, max_gap=8, smooth=3, hand_score_threshold=None,
+        class_groups=(), flicker_iou=None, birth_containment=0.6))
+
+    def __post_init__(self) -> None:
+        bad = [s for s in self.sources if s not in SOURCES]
+        if bad:
+            raise ValueError(f"unknown discovery source(s) {bad}; known: {list(SOURCES)}")
+
+
+@dataclass(frozen=True, eq=False)
+class HandRegion:
+    """A landmark hand in work pixels: its box, size (longer side), centre, wrist, the unit vector
+    from the wrist towards the knuckles (None without landmarks) and the hull points."""
+
+    box: np.ndarray
+    size: float
+    centre: np.ndarray
+    wrist: np.ndarray
+    forward: np.ndarray | None
+    hull: np.ndarray | None
+
+    @classmethod
+    def from_candidate(cls, c: HandCandidate, scale: float) -> "HandRegion | None":
+        if c.box is None or not np.isfinite(c.box).all():
+            return None
+        box = np.asarray(c.box, float) * scale
+        size = float(max(box[2] - box[0], box[3] - box[1], 1.0))
+        centre = 0.5 * (box[:2] + box[2:])
+        wrist = np.asarray(c.position, float) * scale
+        fwd = hull = None
+        if c.landmarks is not None and len(c.landmarks) >= 21:
+            lm = np.asarray(c.landmarks, float)[:, :2] * scale
+            wrist = lm[0]
+            v = lm[[5, 9, 13, 17]].mean(0) - lm[0]
+            n = float(np.linalg.norm(v))
+            fwd = v / n if n > 1e-6 else None
+            hull = lm
+        return cls(box, size, centre, wrist, fwd, hull)
+
+
+def _box_gap(a: np.ndarray, b: np.ndarray) -> float:
+    dx = max(b[0] - a[2], a[0] - b[2], 0.0)
+    dy = max(b[1] - a[3], a[1] - b[3], 0.0)
+    return float(np.hypot(dx, dy))
+
+
+def _area(b: np.ndarray) -> float:
+    return float(max(b[2] - b[0], 0.0) * max(b[3] - b[1], 0.0))
+
+
+def _inter(a: np.ndarray, b: np.ndarray) -> float:
+    return float(max(min(a[2], b[2]) - max(a[0], b[0]), 0.0) * max(min(a[3], b[3]) - max(a[1], b[1]), 0.0))
+
+
+class ObjectDiscovery:
+    """Online: :meth:`update` once per frame (every frame: the motion model needs them all), then
+    :meth:`finish`. ``image_size``: (width, height) of the frames given; ``localizer``: a ready
+    :class:`~pbd_bt.observe.backends.localizer.ObjectLocalizer` (else built from the config when
+    ``proposals`` is a source)."""
+
+    def __init__(self, config: DiscoveryConfig | None, image_size: tuple[int, int], *, localizer: Any = None):
+        from pbd_bt.observe.backends import require
+        self.cv2 = require("cv2")
+        self.cfg = cfg = config or DiscoveryConfig()
+        W, H = image_size
+        self.scale = min(1.0, cfg.work_width / float(W))
+        self.wsize = (max(8, int(round(W * self.scale))), max(8, int(round(H * self.scale))))
+        self.image_size = (W, H)
+        self.localizer = localizer
+        if "proposals" in cfg.sources and localizer is None:
+            if not cfg.localizer:
+                raise ValueError("discovery source 'proposals' needs DiscoveryConfig.localizer (the "
+                                 "mobile_object_localizer_v1_192.onnx model)")
+            from pbd_bt.observe.backends.localizer import ObjectLocalizer
+            self.localizer = ObjectLocalizer(cfg.localizer, min_score=cfg.min_proposal_score)
+        self.tracker = IoUTracker(cfg.tracker)
+        self.bg: np.ndarray | None = None        # float32 (h, w, 3) background
+        self.known: np.ndarray | None = None     # bool: background seen unoccluded
+        self.still: np.ndarray | None = None     # uint8: frames a foreground pixel has been still
+        self.prev: np.ndarray | None = None      # float32 previous (blurred) frame
+        self.prev_grey: np.ndarray | None = None
+        self.prev_mask: np.ndarray | None = None
+        #: per row: 2x3 affine from the previous frame to this one (work px); None: not fitted
+        self.camera: list[np.ndarray | None] = []
+        self.camera_failed = 0
+        self.hand_boxes: dict[int, np.ndarray] = {}     # row -> (K, 4) frame px
+        self.arm_cover: dict[int, list[float]] = {}
+        self.counts = {s: 0 for s in SOURCES}
+        self.rows = 0
+        self._hist: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # row -> [(box, hist)]
+        self._frames: dict[int, tuple[np.ndarray, np.ndarray, tuple[int, int]]] = {}
+        self.timing = {"motion": 0.0, "proposals": 0.0, "track": 0.0}
+
+    # -- per frame ---------------------------------------------------------------------------
+
+    def _masks(self, regions: Sequence[HandRegion]) -> tuple[np.ndarray, np.ndarray]:
+        """(hand mask, arm mask) uint8 at work size."""
+        cv2, cfg = self.cv2, self.cfg
+        w, h = self.wsize
+        hand = np.zeros((h, w), np.uint8)
+        arm = np.zeros((h, w), np.uint8)
+        for r in regions:
+            if r.hull is not None:
+                hull = cv2.convexHull(r.hull.astype(np.float32)).astype(np.int32)
+                cv2.fillConvexPoly(hand, hull, 255)
+            else:
+                b = r.box.astype(int)
+                cv2.rectangle(hand, (b[0], b[1]), (b[2], b[3]), 255, -1)
+            if r.forward is not None:
+                back = -r.forward
+                side = np.array([-back[1], back[0]])
+                a = r.wrist + 0.15 * r.size * r.forward
+                z = r.wrist + cfg.arm_length * r.size * back
+                hw0, hw1 = 0.45 * cfg.arm_width * r.size / 0.6, cfg.arm_width * r.size * 1.3
+                poly = np.array([a + hw0 * side, z + hw1 * side, z - hw1 * side, a - hw0 * side], np.int32)
+                cv2.fillConvexPoly(arm, poly, 255)
+        k = max(1, int(round(cfg.hand_dilate * (np.median([r.size for r in regions]) if regions else 10))))
+        hand = cv2.dilate(hand, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * k + 1, 2 * k + 1)))
+        return hand, arm
+
+    def _camera_motion(self, grey: np.ndarray, avoid: np.ndarray) -> np.ndarray | None:
+        cv2, cfg = self.cv2, self.cfg
+        if self.prev_grey is None:
+            return np.array([[1.0, 0, 0], [0, 1.0, 0]])
+        mask = np.where(self.prev_mask > 0, 0, 255).astype(np.uint8)
+        pts = cv2.goodFeaturesToTrack(self.prev_grey, maxCorners=200, qualityLevel=0.01, minDistance=6, mask=mask)
+        if pts is None or len(pts) < cfg.min_camera_points:
+            return None
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(self.prev_grey, grey, pts, None, winSize=(15, 15), maxLevel=2)
+        ok = st.reshape(-1) == 1
+        if ok.sum() < cfg.min_camera_points:
+            return None
+        p0, p1 = pts.reshape(-1, 2)[ok], nxt.reshape(-1, 2)[ok]
+        # points landing on a hand or arm now are not background
+        ix = np.clip(p1.astype(int), 0, [grey.shape[1] - 1, grey.shape[0] - 1])
+        bgpt = avoid[ix[:, 1], ix[:, 0]] == 0
+        p0, p1 = p0[bgpt], p1[bgpt]
+        if len(p0) < cfg.min_camera_points:
+            return None
+        M, inl = cv2.estimateAffinePartial2D(p0, p1, method=cv2.RANSAC, ransacReprojThreshold=1.0)
+        if M is None or inl is None or inl.sum() < max(cfg.min_camera_points, 0.4 * len(p0)):
+            return None
+        return M
+
+    def _motion(self, small: np.ndarray, regions: Sequence[HandRegion], hand: np.ndarray,
+                arm: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """Foreground boxes (work px) per hand index: what moves with each hand."""
+        cv2, cfg = self.cv2, self.cfg
+        img = cv2.GaussianBlur(small, (5, 5), 0).astype(np.float32)
+        grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
+        avoid = cv2.bitwise_or(hand, arm)
+        h, w = grey.shape
+        M = self._camera_motion(grey, avoid)
+        self.camera.append(M)
+        out: list[tuple[int, np.ndarray]] = []
+        if self.bg is None:
+            self.bg = img.copy()
+            self.known = avoid == 0
+            self.still = np.zeros((h, w), np.uint8)
+        else:
+            if M is None:
+                # camera motion unknown: no evidence from this frame, start the model afresh
+                self.camera_failed += 1
+                self.bg = img.copy()
+                self.known = avoid == 0
+                self.still[:] = 0
+            else:
+                moved = abs(M[0, 2]) + abs(M[1, 2]) > 0.25 or abs(M[0, 1]) > 1e-3 or abs(M[0, 0] - 1) > 1e-3
+                if moved:
+                    self.bg = cv2.warpAffine(self.bg, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
+                    kn = cv2.warpAffine(self.known.astype(np.uint8), M, (w, h), borderValue=0)
+                    self.known = kn > 0
+                    self.prev = cv2.warpAffine(self.prev, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
+                diff = np.abs(img - self.bg).max(axis=2)
+                fg = (diff > cfg.fg_threshold) & self.known & (avoid == 0)
+                # shadows: darker than the background with its chromaticity
+                sb = self.bg.sum(axis=2) + 1.0
+                si = img.sum(axis=2) + 1.0
+                ratio = si / sb
+                chroma = np.abs(img / si[..., None] - self.bg / sb[..., None]).max(axis=2)
+                shadow = (ratio > cfg.shadow_ratio[0]) & (ratio < cfg.shadow_ratio[1]) & (chroma < cfg.shadow_chroma)
+                fg &= ~shadow
+                fg8 = cv2.morphologyEx(fg.astype(np.uint8) * 255, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+                out = self._hand_blobs(fg8, regions)
+                # background upkeep: learn where nothing is; absorb still foreground away from hands
+                near = cv2.dilate(hand, np.ones((9, 9), np.uint8)) > 0
+                frame_still = np.abs(img - self.prev).max(axis=2) < cfg.still_threshold
+                self.still = np.where(fg8 > 0, np.where(frame_still & ~near, np.minimum(self.still + 1, 250), 0),
+                                      0).astype(np.uint8)
+                learn = (fg8 == 0) & (avoid == 0)
+                self.bg[learn] += cfg.learn_rate * (img[learn] - self.bg[learn])
+                absorb = self.still >= cfg.absorb_frames
+                self.bg[absorb] = img[absorb]
+                self.still[absorb] = 0
+                newly = (avoid == 0) & ~self.known
+                self.bg[newly] = img[newly]
+                self.known |= avoid == 0
+        self.prev = img
+        self.prev_grey = grey
+        self.prev_mask = avoid
+        return out
+
+    def _hand_blobs(self, fg8: np.ndarray, regions: Sequence[HandRegion]) -> list[tuple[int, np.ndarray]]:
+        cfg = self.cfg
+        out = []
+        h, w = fg8.shape
+        ys, xs = np.nonzero(fg8)
+        if len(xs) == 0:
+            return out
+        P = np.column_stack([xs, ys]).astype(float)
+        for k, r in enumerate(regions):
+            if r.forward is None:
+                continue
+            rel = P - r.centre
+            inside = np.hypot(rel[:, 0], rel[:, 1]) <= cfg.motion_window * r.size
+            # ahead of the wrist: the hand holds things in its fingers, the sleeve is behind
+            ahead = (P - r.wrist) @ r.forward >= -0.2 * r.size
+            sel = P[inside & ahead]
+            if len(sel) < max(6, 0.04 * r.size * r.size):
+                continue
+            # the blob must touch the hand: its pixels nearest the hand within reach
+            x0, y0 = np.percentile(sel, 3, axis=0)
+            x1, y1 = np.percentile(sel, 97, axis=0)
+            box = np.array([x0, y0, x1 + 1, y1 + 1])
+            out.append((k, box))
+        return out
+
+    def _proposals(self, frame: np.ndarray, regions_full: Sequence[HandRegion]) -> list[tuple[int, np.ndarray, float]]:
+        cfg = self.cfg
+        out = []
+        for k, r in enumerate(regions_full):
+            if r.forward is None:
+                continue
+            c = r.centre + cfg.crop_ahead * r.size * r.forward
+            s = cfg.crop_scale * r.size / 2
+            crop = np.array([c[0] - s, c[1] - s, c[0] + s, c[1] + s])
+            boxes, scores = self.localizer.propose(frame, crop)
+            ca = (2 * s) ** 2
+            for b, sc in zip(boxes, scores):
+                if _area(b) > cfg.max_crop_fraction * ca:
+                    continue
+                out.append((k, b, float(sc)))
+        return out
+
+    def update(self, row: int, frame: np.ndarray, hands: Sequence[HandCandidate],
+               detections: Detections | None = None) -> None:
+        """One frame (BGR, the full frame), its hand candidates (frame px) and, on rows where the
+        detector ran, its detections (any class, frame px)."""
+        import time
+        cv2, cfg = self.cv2, self.cfg
+        self.rows = max(self.rows, row + 1)
+        t0 = time.perf_counter()
+        small = cv2.resize(frame, self.wsize, interpolation=cv2.INTER_AREA) if self.scale < 1 else frame
+        regions = [x for x in (HandRegion.from_candidate(c, self.scale) for c in hands) if x is not None]
+        full = [x for x in (HandRegion.from_candidate(c, 1.0) for c in hands) if x is not None]
+        hand, arm = self._masks(regions)
+        self._store(row, small, cv2.bitwise_or(hand, arm))
+        cands: list[tuple[str, int, np.ndarray, float]] = []   # (source, hand, frame box, score)
+        mot = self._motion(small, regions, hand, arm)
+        if "motion" in cfg.sources:
+            cands += [("motion", k, b / self.scale, 0.5) for k, b in mot]
+        self.timing["motion"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if "proposals" in cfg.sources and self.localizer is not None and row % cfg.propose_every == 0:
+            cands += [("proposals", k, b, s) for k, b, s in self._proposals(frame, full)]
+        self.timing["proposals"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if "detector" in cfg.sources and detections is not None:
+            for i in range(len(detections)):
+                lab = detections.labels[i].strip().lower()
+                if lab in NOT_OBJECTS or detections.scores[i] < cfg.min_detector_score:
+                    continue
+                for k in range(len(full)):
+                    cands.append(("detector", k, detections.boxes[i], float(detections.scores[i])))
+        # every candidate: touches its hand, is not the hand, seen apart from it, not the arm
+        kept: list = []
+        for src, k, b, s in cands:
+            r = full[k]
+            a = _area(b)
+            ha = _area(r.box)
+            if not (cfg.min_area * ha <= a <= cfg.max_area * ha):
+                continue
+            if _box_gap(b, r.box) > cfg.reach * r.size:
+                continue
+            if iou_matrix([b], [r.box])[0, 0] > cfg.max_hand_iou:
+                continue
+            if 1.0 - _inter(b, r.box) / max(a, 1e-9) < cfg.min_outside:
+                continue
+            bw = np.clip((b * self.scale).astype(int), 0, [self.wsize[0], self.wsize[1]] * 2)
+            patch = arm[bw[1]:bw[3], bw[0]:bw[2]]
+            if patch.size and (patch > 0).mean() > cfg.max_arm_cover:
+                continue
+            patch = hand[bw[1]:bw[3], bw[0]:bw[2]]
+            if patch.size and (patch > 0).mean() > cfg.max_hand_cover:
+                continue
+            kept.append((src, np.asarray(b, float), s, k))
+        # at most proposals_per_hand proposals per hand (the localizer boxes many fragments)
+        prop: dict[int, int] = {}
+        sel = []
+        for c in sorted(kept, key=lambda c: -c[2]):
+            if c[0] == "proposals":
+                prop[c[3]] = prop.get(c[3], 0) + 1
+                if prop[c[3]] > cfg.proposals_per_hand:
+                    continue
+            sel.append(c[:3])
+        kept = sel
+        hb = np.array([r.box for r in full]).reshape(-1, 4)
+        self.hand_boxes[row] = hb
+        if kept:
+            boxes = np.stack([b for _, b, _ in kept])
+            scores = np.array([s for _, _, s in kept])
+            keep = nms(boxes, scores, ["o"] * len(kept), 0.5)
+            kept = [kept[i] for i in keep]
+            for src, _, _ in kept:
+                self.counts[src] += 1
+            dets = Detections(np.stack([b for _, b, _ in kept]), np.array([s for _, _, s in kept]),
+                              tuple(src for src, _, _ in kept), groups=(GENERIC_LABEL,) * len(kept))
+            self._remember_appearance(row, small, [b * self.scale for _, b, _ in kept], hand)
+        else:
+            dets = Detections.empty()
+        self.tracker.update(row, dets, raw=False, hands=hb)
+        self.timing["track"] += time.perf_counter() - t0
+
+    def _store(self, row: int, small: np.ndarray, avoid: np.ndarray) -> None:
+        """Keep the frame (half the work size, JPEG) and its hand/arm mask (bits) for the
+        footprint checks after the last frame: bounded memory for long videos (~6 kB a frame)."""
+        cv2 = self.cv2
+        half = cv2.resize(small, (max(4, self.wsize[0] // 2), max(4, self.wsize[1] // 2)), interpolation=cv2.INTER_AREA)
+        m = cv2.resize(avoid, (half.shape[1], half.shape[0]), interpolation=cv2.INTER_NEAREST) > 0
+        ok, jpg = cv2.imencode(".jpg", half, [cv2.IMWRITE_JPEG_QUALITY, 90])
+        self._frames[row] = (jpg, np.packbits(m), m.shape)
+
+    def _load(self, row: int) -> tuple[np.ndarray, np.ndarray] | None:
+        x = self._frames.get(row)
+        if x is None:
+            return None
+        jpg, bits, shape = x
+        img = self.cv2.imdecode(jpg, self.cv2.IMREAD_COLOR).astype(np.float32)
+        m = np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
+        return img, m
+
+    def _changed(self, box_a: np.ndarray, row_a: int, row_b: int, shift: np.ndarray) -> tuple[float, float]:
+        """(fraction of the footprint's visible pixels that differ between rows a and b, fraction
+        visible in both): ``box_a`` in frame px at row a; ``shift``: camera offset from a to b."""
+        A, B = self._load(row_a), self._load(row_b)
+        if A is None or B is None:
+            return 0.0, 0.0
+        k = 0.5 * self.scale
+        h, w = A[1].shape
+        x0, y0, x1, y1 = [int(round(v)) for v in np.asarray(box_a) * k]
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            return 0.0, 0.0
+        dx, dy = [int(round(v)) for v in np.asarray(shift) * k]
+        bx0, by0, bx1, by1 = x0 + dx, y0 + dy, x1 + dx, y1 + dy
+        if bx0 < 0 or by0 < 0 or bx1 > w or by1 > h:
+            return 0.0, 0.0
+        pa, ma = A[0][y0:y1, x0:x1], A[1][y0:y1, x0:x1]
+        pb, mb = B[0][by0:by1, bx0:bx1], B[1][by0:by1, bx0:bx1]
+        vis = ~ma & ~mb
+        frac_vis = float(vis.mean())
+        if vis.sum() < 4:
+            return 0.0, frac_vis
+        diff = np.abs(pa - pb).max(axis=2)
+        return float((diff[vis] > self.cfg.fg_threshold).mean()), frac_vis
+
+    def _remember_appearance(self, row: int, small: np.ndarray, boxes: Sequence[np.ndarray], hand: np.ndarray) -> None:
+        cv2 = self.cv2
+        hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+        keep = []
+        for b in boxes:
+            x0, y0, x1, y1 = [int(v) for v in np.clip(np.round(b), 0, [self.wsize[0], self.wsize[1]] * 2)]
+            if x1 - x0 < 2 or y1 - y0 < 2:
+                continue
+            m = np.where(hand[y0:y1, x0:x1] > 0, 0, 255).astype(np.uint8)
+            hist = cv2.calcHist([hsv[y0:y1, x0:x1]], [0, 1], m, [12, 8], [0, 180, 0, 256]).reshape(-1)
+            s = hist.sum()
+            if s > 0:
+                keep.append((b / self.scale, hist / s))
+        self._hist[row] = keep
+
+    # -- after the last frame ------------------------------------------------------------------
+
+    def _scene_offset(self) -> np.ndarray:
+        """(rows, 2) frame px: the camera's accumulated translation since row 0 (0 for a still camera)."""
+        off = np.zeros((self.rows, 2))
+        acc = np.zeros(2)
+        for i, M in enumerate(self.camera[: self.rows]):
+            if M is not None and i > 0:
+                acc = acc + M[:, 2] / self.scale
+            off[i] = acc
+        return off
+
+    def finish(self, frames: np.ndarray | None = None, detectors: Mapping[str, ObjectTrack] | None = None,
+               raw_detections: Mapping[int, Detections] | None = None) -> tuple[dict[str, ObjectTrack], dict[str, Any]]:
+        """The discovered objects merged with the detector's tracks (``detectors``: instance ->
+        track, returned with the discovered objects added or filled in) and the meta record.
+        ``raw_detections``: row -> that row's detections (any class), for naming."""
+        cfg = self.cfg
+        n = self.rows
+        tracks = self.tracker.tracks(n, frames)
+        observed = self.tracker.observed
+        offset = self._scene_offset()
+        out = dict(detectors or {})
+        meta_objs: dict[str, Any] = {}
+        rejected: dict[str, str] = {}
+        found: list[dict[str, Any]] = []
+        for inst, tr in tracks.items():
+            obs = observed.get(inst, [])
+            rows = np.array([r for r, _ in obs], int)
+            if len(rows) < cfg.min_rows:
+                rejected[inst] = "too few rows"
+                continue
+            box = tr.box.copy()
+            touched = 0
+            sizes = []
+            for r in rows:
+                hb = self.hand_boxes.get(int(r), np.zeros((0, 4)))
+                if len(hb):
+                    sz = np.maximum(hb[:, 2] - hb[:, 0], hb[:, 3] - hb[:, 1])
+                    gaps = [_box_gap(box[r], x) for x in hb]
+                    j = int(np.argmin(gaps))
+                    if gaps[j] <= cfg.reach * sz[j]:
+                        touched += 1
+                        sizes.append(sz[j])
+            if touched < cfg.min_hand_rows:
+                rejected[inst] = "no hand at it"
+                continue
+            c = 0.5 * (box[rows, :2] + box[rows, 2:]) - offset[rows]
+            travel = float(np.max(np.linalg.norm(c - c[0], axis=1)))
+            if travel < cfg.min_travel * float(np.median(sizes)):
+                rejected[inst] = f"did not move with a hand (travel {travel:.0f} px)"
+                continue
+            # what changed where it stood: its first footprint once it has left, its last one
+            # before it came (hands and arms masked out in both frames)
+            pick_change = self._footprint_change(box, int(rows[0]), rows, offset, later=True)
+            place_change = self._footprint_change(box, int(rows[-1]), rows, offset, later=False)
+            if max(pick_change, place_change) < cfg.min_footprint_change:
+                rejected[inst] = (f"nothing changed where it stood (pick {pick_change:.2f}, place "
+                                  f"{place_change:.2f}): not an object apart from the hand")
+                continue
+            filled = self._fill_rest(box, int(rows[0]), int(rows[-1]), offset)
+            srcs = {s: sum(1 for _, lab in obs if lab == s) for s in SOURCES}
+            found.append({"inst": inst, "box": box, "rows": rows, "score": tr.score, "sources": srcs,
+                          "travel": travel, "pick_change": pick_change, "place_change": place_change,
+                          "rest_filled": filled})
+        # one object, several tracks (two sources, a lost and re-found track): merge
+        found.sort(key=lambda f: -len(f["rows"]))
+        merged: list[dict[str, Any]] = []
+        for f in found:
+            for m in merged:
+                both = np.isfinite(f["box"]).all(axis=1) & np.isfinite(m["box"]).all(axis=1)
+                if both.sum() < 2:
+                    continue
+                iou = np.array([iou_matrix([f["box"][r]], [m["box"][r]])[0, 0] for r in np.nonzero(both)[0]])
+                if np.mean(iou >= cfg.same_track_iou) >= 0.5:
+                    miss = ~np.isfinite(m["box"]).all(axis=1) & np.isfinite(f["box"]).all(axis=1)
+                    m["box"][miss] = f["box"][miss]
+                    m["rows"] = np.union1d(m["rows"], f["rows"])
+                    for s in SOURCES:
+                        m["sources"][s] += f["sources"][s]
+                    m.setdefault("merged", []).append(f["inst"])
+                    break
+            else:
+                merged.append(f)
+        counters: dict[str, int] = {}
+        from pbd_bt.observe.detections import instance_name
+        for f in sorted(merged, key=lambda f: int(f["rows"][0])):
+            box, rows = f["box"], f["rows"]
+            # name: overlapping detector boxes of a class, at a start-worthy score
+            votes: dict[str, int] = {}
+            if raw_detections:
+                for r in rows:
+                    d = raw_detections.get(int(r))
+                    if d is None or not len(d):
+                        continue
+                    ok = [i for i in range(len(d)) if d.scores[i] >= cfg.name_min_score
+                          and d.labels[i].strip().lower() not in NOT_OBJECTS]
+                    if not ok:
+                        continue
+                    iou = iou_matrix([box[r]], d.boxes[ok])[0]
+                    j = int(np.argmax(iou))
+                    if iou[j] >= cfg.name_iou:
+                        votes[d.labels[ok[j]]] = votes.get(d.labels[ok[j]], 0) + 1
+            name = max(votes, key=votes.get) if votes and max(votes.values()) >= cfg.name_min_votes else None
+            # the same object as a detector track: fill that track's missing rows instead
+            same = None
+            for dinst, dt in (detectors or {}).items():
+                both = rows[np.isfinite(dt.box[rows]).all(axis=1)]
+                if len(both) >= 2:
+                    ious = np.array([iou_matrix([box[r]], [dt.box[r]])[0, 0] for r in both])
+                    if np.sum(ious >= cfg.same_track_iou) >= max(2, 0.3 * len(rows)):
+                        same = dinst
+                        break
+            rest_before, rest_after = self._rests(box, rows)
+            rec = {"sources": f["sources"], "named_by": name, "rows": [int(rows[0]), int(rows[-1])],
+                   "travel_px": round(f["travel"], 1), "footprint_change": {
+                       "pick": round(f["pick_change"], 3), "place": round(f["place_change"], 3)},
+                   "rest_filled_rows": f["rest_filled"], "tracks_merged": f.get("merged", []),
+                   "rest_before": None if rest_before is None else [round(float(v), 1) for v in rest_before],
+                   "rest_after": None if rest_after is None else [round(float(v), 1) for v in rest_after],
+                   "appearance": self._appearance(box, rows)}
+            if same is not None:
+                dt = out[same]
+                nb = dt.box.copy()
+                miss = ~np.isfinite(nb).all(axis=1) & np.isfinite(box).all(axis=1)
+                nb[miss] = box[miss]
+                out[same] = ObjectTrack(dt.instance, dt.label, nb, dt.score)
+                rec["merged_into"] = same
+                rec["filled_rows"] = int(miss.sum())
+                meta_objs[same] = rec
+                continue
+            label = name or GENERIC_LABEL
+            prefix = instance_name(label)
+            counters[prefix] = counters.get(prefix, 0)
+            while True:
+                counters[prefix] += 1
+                new = f"{prefix}_{counters[prefix]}"
+                if new not in out:
+                    break
+            out[new] = ObjectTrack(new, label, box, f["score"])
+            meta_objs[new] = rec
+        meta = {"sources": list(cfg.sources), "candidates": dict(self.counts), "objects": meta_objs,
+                "rejected_tracks": rejected, "camera_unfitted_frames": self.camera_failed,
+                "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
+        return out, meta
+
+    def _footprint_change(self, box: np.ndarray, row: int, rows: np.ndarray, offset: np.ndarray, *, later: bool) -> float:
+        """Largest fraction of the footprint ``box[row]`` that differs in a frame where the object
+        is away from it (``later``: after ``row``, else before), hands and arms masked out."""
+        cfg = self.cfg
+        F = box[row]
+        if not np.isfinite(F).all():
+            return 0.0
+        n = self.rows
+        cand = np.arange(row + 1, n) if later else np.arange(0, row)
+        if len(cand) == 0:
+            return 0.0
+        step = max(1, len(cand) // 24)
+        best = 0.0
+        for r in cand[::step]:
+            shift = offset[r] - offset[row]
+            b = box[r]
+            if np.isfinite(b).all() and iou_matrix([b - np.tile(shift, 2)], [F])[0, 0] > 0.1:
+                continue  # still (or again) there
+            if not later and not np.isfinite(b).all() and r > rows[0]:
+                continue
+            ch, vis = self._changed(F, row, int(r), shift)
+            if vis >= cfg.min_footprint_visible:
+                best = max(best, ch)
+        return best
+
+    def _fill_rest(self, box: np.ndarray, first: int, last: int, offset: np.ndarray) -> list[int]:
+        """Extend the track over the rows before its first and after its last observed row where its
+        footprint looks as it did then (the object rested there, seen apart from the hands):
+        its rest before the pick and after the place. In place; returns [rows before, rows after]."""
+        cfg = self.cfg
+        added = [0, 0]
+        for k, (ref, order) in enumerate(((first, range(first - 1, -1, -1)), (last, range(last + 1, self.rows)))):
+            F = box[ref]
+            fill = []
+            for r in order:
+                if np.isfinite(box[r]).all():
+                    break
+                ch, vis = self._changed(F, ref, r, offset[r] - offset[ref])
+                if vis >= cfg.min_footprint_visible and ch > cfg.max_rest_change:
+                    break
+                fill.append(r)
+            # rows hidden (by the hand) at the far end of the run are not known to hold it
+            while fill:
+                ch, vis = self._changed(F, ref, fill[-1], offset[fill[-1]] - offset[ref])
+                if vis >= cfg.min_footprint_visible:
+                    break
+                fill.pop()
+            for r in fill:
+                box[r] = F + np.tile(offset[r] - offset[ref], 2)
+            added[k] = len(fill)
+        return added
+
+    def _rests(self, box: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Median box of the first / last run of still rows (None when the track starts / ends moving)."""
+        cfg = self.cfg
+        ok = np.isfinite(box).all(axis=1)
+        idx = np.nonzero(ok)[0]
+        if len(idx) < 3:
+            return None, None
+        c = 0.5 * (box[idx, :2] + box[idx, 2:])
+        d = np.maximum(np.hypot(box[idx, 2] - box[idx, 0], box[idx, 3] - box[idx, 1]), 1.0)
+        step = np.r_[0.0, np.linalg.norm(np.diff(c, axis=0), axis=1)] / d
+        still = step < cfg.still_motion
+
+        def run(order: np.ndarray) -> np.ndarray | None:
+            sel = []
+            for i in order:
+                if not still[i] and sel:
+                    break
+                if still[i]:
+                    sel.append(i)
+            return np.median(box[idx[sel]], axis=0) if len(sel) >= 2 else None
+        return run(np.arange(len(idx))), run(np.arange(len(idx))[::-1])
+
+    def _appearance(self, box: np.ndarray, rows: np.ndarray) -> list[float] | None:
+        hs = []
+        for r in rows:
+            for b, h in self._hist.get(int(r), []):
+                if np.isfinite(box[r]).all() and iou_matrix([b], [box[r]])[0, 0] > 0.5:
+                    hs.append(h)
+        if not hs:
+            return None
+        return [round(float(v), 4) for v in np.mean(hs, axis=0)]
+
+    def close(self) -> None:
+        if self.localizer is not None and hasattr(self.localizer, "close"):
+            self.localizer.close()
