@@ -32,6 +32,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: argparse destinations that name an output file (in every command that has them).
+OUTPUT_ARGS = ("output", "xml", "video", "png", "svg", "json", "overlay_out", "report", "target")
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Before any work: every output target must be (or become) a regular file in a writable
+    folder — a device, FIFO, symlink or folder is refused (:func:`pbd_bt.fileio.check_output_path`)."""
+    from pbd_bt.fileio import check_output_path
+    for dest in OUTPUT_ARGS:
+        value = getattr(args, dest, None)
+        if isinstance(value, str) and value != "-":
+            check_output_path(value, what="output" if dest in ("output", "target") else f"--{dest.replace('_', '-')}")
+
+
 def main(argv: list[str] | None = None) -> int:
     from pbd_bt.fileio import Terminated, install_signal_cleanup
     install_signal_cleanup()  # SIGTERM/SIGHUP unwind the writers: no temporary file is left
@@ -41,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        _check_outputs(args)
         rc = args.func(args)
     except Terminated as exc:
         print(f"pbd-bt {args.command}: {exc}", file=sys.stderr)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pbd_bt import cliargs
+
 from pathlib import Path
 
 
@@ -25,6 +27,7 @@ def cmd_compile(args) -> int:
     scene_name = None
     if args.scene:
         from pbd_bt.tree.grounding import load_scene_objects
+        _check_scene_file(args.scene)
         scene_objects = load_scene_objects(args.scene)
         scene_name = Path(args.scene).stem
     overrides = {}
@@ -41,10 +44,11 @@ def cmd_compile(args) -> int:
     if args.xml:
         from pbd_bt.tree.btxml import to_xml
         xml_text = to_xml(res.spec)
-    from pbd_bt.fileio import write_text_atomic
-    write_text_atomic(out, text)
-    if xml_text is not None:
-        write_text_atomic(args.xml, xml_text)
+    from pbd_bt.fileio import Outputs
+    with Outputs() as outputs:  # the tree and its XML: both, or neither (nothing replaced on failure)
+        outputs.text(out, text)
+        if xml_text is not None:
+            outputs.text(args.xml, xml_text)
     for b in res.bindings.values():
         if b.substituted:
             print(f"substituted: {b.symbol} -> {b.instance}: {b.reason}")
@@ -52,6 +56,16 @@ def cmd_compile(args) -> int:
         print(note)
     print(f"wrote {out} ({count_nodes(res.spec)} nodes)" + (f" and {args.xml}" if args.xml else ""))
     return 0
+
+
+def _check_scene_file(path: str) -> None:
+    """A simulation scene (``format: pbd_bt.scene/1``) is validated as ``run`` validates it
+    (ontology classes, plausibility), so compile never grounds against a scene run rejects."""
+    from pbd_bt.reading import YAML_CONFIG, read_text
+    text = read_text(path, what="scene file", limits=YAML_CONFIG)
+    if "pbd_bt.scene/" in text:
+        from pbd_bt.execute.sim.scene_spec import load_scene
+        load_scene(path)
 
 
 def register(sub) -> None:
@@ -62,7 +76,7 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", help="tree YAML (default <name>.tree.yaml)")
     p.add_argument("--xml", help="also write BT.CPP v4 XML (opens in Groot2)")
     p.add_argument("--name", help="tree name (default: the input's name)")
-    p.add_argument("--retries", type=int, default=3, help="attempts per skill (retry decorator)")
+    p.add_argument("--retries", type=cliargs.positive_int(100), default=3, help="attempts per skill (retry decorator)")
     p.add_argument("--no-recovery", action="store_true",
                    help="no re-grasp recovery subtree around steps that need the object held")
     p.add_argument("--format", help="demonstration input format (autodetected)")

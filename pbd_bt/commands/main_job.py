@@ -10,6 +10,8 @@ track form stands in (``pbd_bt.synth.streams``). ``--fast`` skips the video.
 
 from __future__ import annotations
 
+from pbd_bt import cliargs
+
 import dataclasses
 import json
 import time
@@ -100,7 +102,7 @@ def cmd_demo(args) -> int:
 def register(sub) -> None:
     p = sub.add_parser("demo", help="run the main job end to end on the bundled default demonstration")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    p.add_argument("--seed", type=int, default=0, help="simulation seed")
+    p.add_argument("--seed", type=cliargs.seed, default=0, help="simulation seed")
     p.add_argument("--fast", action="store_true", help="no execution video (CI)")
     p.add_argument("--tracks", action="store_true", help="use the scripted track-form demonstration")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

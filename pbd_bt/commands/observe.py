@@ -12,6 +12,8 @@ Heavy imports (OpenCV, mediapipe, onnxruntime) happen inside the handlers.
 
 from __future__ import annotations
 
+from pbd_bt import cliargs
+
 import sys
 from pathlib import Path
 
@@ -99,7 +101,7 @@ def register(sub) -> None:
         description="Turn a recording into a Demonstration: hands and object boxes per frame (pbd_bt.demo/1).")
     p.add_argument("input", help="video file, image folder, OpenPose *_keypoints.json folder, or KIT take folder")
     p.add_argument("-o", "--output", help="output file (default: ./<input name>.demo.json)")
-    p.add_argument("--fps", type=float, help="frame rate (OpenPose JSON and image folders carry none: default 30)")
+    p.add_argument("--fps", type=cliargs.fps, help="frame rate (OpenPose JSON and image folders carry none: default 30)")
     g = p.add_argument_group("video")
     g.add_argument("--detector", help="MODEL.onnx (YOLOX / YOLOv5 / YOLOv8 layouts), colour:CONFIG.yaml, or none "
                                       "(default: YOLOX-Nano from the model cache, see `pbd-bt models fetch`)")
@@ -107,16 +109,16 @@ def register(sub) -> None:
                    help="ONNX output layout (default auto: from the output shape)")
     g.add_argument("--classes", help="class-name file (JSON list / {id: name} / one name per line); "
                                      "default COCO 80 names")
-    g.add_argument("--conf", type=float, help="detection score threshold for starting tracks (default 0.3; "
+    g.add_argument("--conf", type=cliargs.fraction(), help="detection score threshold for starting tracks (default 0.3; "
                                               "weaker boxes near a hand only extend them)")
     g.add_argument("--hands", help="mediapipe (default), mediapipe-full, colour:CONFIG.yaml (gloves), none")
     g.add_argument("--pose", choices=["fallback", "on", "off"],
                    help="mediapipe Pose wrists: only where the hand model found none (default), always, never")
-    g.add_argument("--max-frames", type=int, help="stop after N frames")
-    g.add_argument("--detect-every", type=int, help="run the object detector on every N-th frame (default 2; the tracker interpolates between)")
-    g.add_argument("--hand-every", type=int, help="run the hand model on every N-th frame (default 1)")
-    g.add_argument("--hand-width", type=int, help="downscale frames to this width for the hand model")
-    g.add_argument("--threads", type=int, help="onnxruntime threads (default min(2, cores))")
+    g.add_argument("--max-frames", type=cliargs.positive_int(), help="stop after N frames")
+    g.add_argument("--detect-every", type=cliargs.positive_int(10_000), help="run the object detector on every N-th frame (default 2; the tracker interpolates between)")
+    g.add_argument("--hand-every", type=cliargs.positive_int(10_000), help="run the hand model on every N-th frame (default 1)")
+    g.add_argument("--hand-width", type=cliargs.number(32, 16384, integer=True), help="downscale frames to this width for the hand model")
+    g.add_argument("--threads", type=cliargs.positive_int(256), help="onnxruntime threads (default min(2, cores))")
     g.add_argument("--view", choices=["frontal", "egocentric", "mirrored"],
                    help="camera view, for hands without a side label (default frontal)")
     g.add_argument("--mirrored", action="store_true", help="the video is mirrored (selfie camera)")
@@ -126,7 +128,7 @@ def register(sub) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g = p.add_argument_group("OpenPose JSON")
     g.add_argument("--detections", help="COCO results JSON with the objects (image_id = frame index)")
-    g.add_argument("--image-size", type=int, nargs=2, metavar=("W", "H"), help="image size in px (for the demo file)")
+    g.add_argument("--image-size", type=cliargs.number(1, 100_000, integer=True), nargs=2, metavar=("W", "H"), help="image size in px (for the demo file)")
     g = p.add_argument_group("KIT Bimanual Actions")
     g.add_argument("--project", action="store_true", help="project 3D boxes to 2D image boxes")
     p.set_defaults(func=cmd_observe)

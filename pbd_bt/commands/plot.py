@@ -26,11 +26,14 @@ def cmd_plot(args) -> int:
     if args.truth:
         from pbd_bt.recognise.evaluate import load_truth
         truth = load_truth(args.truth, demo.fps)
-    timeline(rec, args.output, truth)
+    from pbd_bt.fileio import Outputs
+    with Outputs() as outputs:  # the timeline and the overlay video: both, or neither
+        timeline(rec, outputs.path(args.output), truth)
+        if args.overlay:
+            out = args.overlay_out or str(Path(args.output).with_suffix(".overlay.mp4"))
+            n = overlay(demo, args.overlay, outputs.path(out), (seq_given or rec.sequence).actions)
     print(f"wrote {args.output}")
     if args.overlay:
-        out = args.overlay_out or str(Path(args.output).with_suffix(".overlay.mp4"))
-        n = overlay(demo, args.overlay, out, (seq_given or rec.sequence).actions)
         print(f"wrote {out} ({n} frames)")
     return 0
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pbd_bt import cliargs
+
 import argparse
 import json
 import sys
@@ -13,7 +15,7 @@ def _input_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=["demo", "kit-bimacs", "openpose"], help="input format (autodetected)")
     p.add_argument("--detections", help="COCO results JSON with object detections (OpenPose input)")
     p.add_argument("--classes", help="category id -> name file for --detections")
-    p.add_argument("--fps", type=float, help="frame rate where the input carries none")
+    p.add_argument("--fps", type=cliargs.fps, help="frame rate where the input carries none (0 < fps <= 1000)")
     p.add_argument("--units", choices=["m", "mm"], help="3D units (detected from the data otherwise)")
     p.add_argument("--up-axis", choices=["+x", "-x", "+y", "-y", "+z", "-z"],
                    help="vertical axis of 3D data (detected from the data otherwise)")

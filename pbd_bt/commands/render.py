@@ -16,6 +16,8 @@ compiled into a tree grounded in the same scene and run by the simulated Panda w
 
 from __future__ import annotations
 
+from pbd_bt import cliargs
+
 import sys
 from pathlib import Path
 
@@ -121,12 +123,12 @@ def register(sub) -> None:
     p.add_argument("scene", help="scene file or name in sim_scenes/ (plant_watering, kitchen, ...)")
     p.add_argument("--script", help="demo script YAML (default: the bundled one for plant_watering / kitchen)")
     p.add_argument("-o", "--output", required=True, help="output video (.mp4)")
-    p.add_argument("--seed", type=int, default=0, help="randomisation seed (poses, camera, lights, speed)")
+    p.add_argument("--seed", type=cliargs.seed, default=0, help="randomisation seed (poses, camera, lights, speed)")
     p.add_argument("--no-randomise", action="store_true", help="nominal poses, camera, lights and speed")
-    p.add_argument("--fps", type=float, help="frame rate (default: the script's, else 15)")
-    p.add_argument("--size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (px)")
-    p.add_argument("--max-frames", type=int, help="stop after N frames (a preview)")
-    p.add_argument("--crf", type=int, default=23, help="H.264 quality (lower: better, bigger; default 23)")
+    p.add_argument("--fps", type=cliargs.fps, help="frame rate (default: the script's, else 15)")
+    p.add_argument("--size", type=cliargs.number(16, 4096, integer=True), nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (px)")
+    p.add_argument("--max-frames", type=cliargs.positive_int(), help="stop after N frames (a preview)")
+    p.add_argument("--crf", type=cliargs.number(0, 51, integer=True), default=23, help="H.264 quality (lower: better, bigger; default 23)")
     p.add_argument("--gt-demo", action="store_true",
                    help="also write OUT.gt.demo.json: true 2D tracks from the renderer's segmentation")
     p.add_argument("--show-robot", action="store_true", help="keep the robot in the picture")
@@ -137,12 +139,12 @@ def register(sub) -> None:
         "evaluate-rendered", help="render N randomised demonstrations, observe, recognise, compare with truth",
         description="Acceptance check of perception + recognition on rendered video.")
     e.add_argument("--scenario", required=True, choices=["watering_plant", "prepare_meal"])
-    e.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
-    e.add_argument("--first-seed", type=int, default=0)
+    e.add_argument("--seeds", type=cliargs.positive_int(100_000), default=5, help="number of seeds (default 5)")
+    e.add_argument("--first-seed", type=cliargs.seed, default=0)
     e.add_argument("--out", default="rendered_eval", help="folder for the videos and the report")
     e.add_argument("--report", help="report JSON (default OUT/<scenario>.evaluate.json)")
-    e.add_argument("--fps", type=float, help="frame rate (default: the script's)")
-    e.add_argument("--min-fraction", type=float, default=0.95, help="exit 1 below this fraction (default 0.95)")
+    e.add_argument("--fps", type=cliargs.fps, help="frame rate (default: the script's)")
+    e.add_argument("--min-fraction", type=cliargs.fraction(), default=0.95, help="exit 1 below this fraction (default 0.95)")
     e.add_argument("--no-keep", action="store_true", help="delete each video after it is evaluated")
     e.add_argument("--no-sim", action="store_true",
                    help="recognition only: do not compile the recognised sequence and run it in simulation")

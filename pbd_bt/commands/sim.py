@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from pbd_bt import cliargs
+
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -20,13 +22,13 @@ def register(subparsers: Any) -> None:
                     "2 for bad input.")
     p.add_argument("tree", metavar="TREE", help="tree file (.yaml or .xml)")
     p.add_argument("--scene", required=True, metavar="SCENE", help="scene file (sim_scenes/*.yaml)")
-    p.add_argument("--seeds", type=int, default=50, metavar="K", help="number of seeds (default 50)")
-    p.add_argument("--first-seed", type=int, default=0, metavar="S", help="first seed (default 0)")
+    p.add_argument("--seeds", type=cliargs.positive_int(100_000), default=50, metavar="K", help="number of seeds (default 50)")
+    p.add_argument("--first-seed", type=cliargs.seed, default=0, metavar="S", help="first seed (default 0)")
     p.add_argument("--remove", action="append", default=[], metavar="OBJECT",
                    help="leave OBJECT out of the scene (repeatable), e.g. to test a substitute")
-    p.add_argument("--leaf-budget", type=float, default=60.0, metavar="S",
+    p.add_argument("--leaf-budget", type=cliargs.positive(3600.0), default=60.0, metavar="S",
                    help="simulated seconds each skill may take (default 60)")
-    p.add_argument("--min-rate", type=float, default=None, metavar="P",
+    p.add_argument("--min-rate", type=cliargs.fraction(), default=None, metavar="P",
                    help="exit 0 when the success rate is at least P (default: all runs must succeed)")
     p.add_argument("-o", "--output", metavar="JSON", help="write the evaluation (per seed) as JSON")
     p.add_argument("--report-dir", metavar="DIR", help="also write every run's report into DIR")
@@ -34,7 +36,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--inject", choices=["slip", "push", "drop"],
                    help="one fault per run (object slips mid-carry, pushed before the grasp, detection "
                         "dropped); prints the recovery rate through the tree's retries and recovery subtrees")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
+    p.add_argument("--jobs", type=cliargs.positive_int(256), default=1, metavar="N",
                    help="run the seeds in N worker processes (default 1: serially); per-seed results "
                         "are the same for any N")
     p.add_argument("--ray", metavar="ADDRESS",
