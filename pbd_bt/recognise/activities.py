@@ -50,10 +50,8 @@ def parse_grammar(text: str, path: str = "<grammar>") -> list[ActivityRule]:
 
 def load_grammar(path: str | Path | None = None) -> list[ActivityRule]:
     p = Path(path) if path else DEFAULT_GRAMMAR
-    try:
-        return parse_grammar(p.read_text(encoding="utf-8"), str(p))
-    except FileNotFoundError:
-        raise InputError("grammar file not found", path=str(p)) from None
+    from pbd_bt.reading import YAML_CONFIG, read_text
+    return parse_grammar(read_text(p, what="grammar file", limits=YAML_CONFIG, allow_empty=True), str(p))
 
 
 def match_activities(actions: Sequence[Action], rules: Sequence[ActivityRule],

@@ -220,12 +220,9 @@ def parse_script(text: str, path: str = "<string>") -> DemoScript:
 
 
 def load_script(path: str | Path) -> DemoScript:
+    from pbd_bt.reading import YAML_CONFIG, read_text
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ValidationError(f"cannot read the script ({e.strerror})", path=str(p)) from None
-    return parse_script(text, str(p))
+    return parse_script(read_text(p, what="demonstration script", limits=YAML_CONFIG), str(p))
 
 
 def check_script(script: DemoScript, spec) -> DemoScript:

@@ -42,21 +42,6 @@ class ColourObject:
     hand: str | None = None  # "left" | "right" | "any" for gloves
 
 
-def _line_loader() -> Any:
-    yaml = require("yaml")
-
-    class Loader(yaml.SafeLoader):
-        pass
-
-    def mapping(loader: Any, node: Any, deep: bool = False) -> dict:
-        m = loader.construct_mapping(node, deep=True)
-        m["__line__"] = node.start_mark.line + 1
-        return m
-
-    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
-    return Loader
-
-
 def _ranges(v: Any, path: str, line: int | None) -> tuple:
     def triple(t: Any) -> tuple[int, int, int]:
         if (not isinstance(t, (list, tuple)) or len(t) != 3
@@ -91,18 +76,15 @@ def _ranges(v: Any, path: str, line: int | None) -> tuple:
 
 def load_colour_config(path: str | Path) -> tuple[list[ColourObject], int]:
     """Parse a colour-detector YAML file: (objects, morphology kernel size)."""
+    from pbd_bt.reading import read_yaml
     p = Path(path)
-    yaml = require("yaml")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("colour-detector config not found", path=str(p)) from None
-    try:
-        data = yaml.load(text, Loader=_line_loader())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise InputError(f"invalid YAML: {getattr(exc, 'problem', exc)}", path=str(p),
-                         line=mark.line + 1 if mark else None) from None
+    # the reading layer: UTF-8, no anchors/aliases/tags, bounded size and nesting, finite numbers
+    data, lines = read_yaml(p, what="colour-detector config")
+    if isinstance(data, dict):
+        data["__line__"] = lines.get((), 1)
+        for j, o in enumerate(data.get("objects") if isinstance(data.get("objects"), list) else []):
+            if isinstance(o, dict):
+                o["__line__"] = lines.get(("objects", j))
     if not isinstance(data, dict) or not isinstance(data.get("objects"), list) or not data["objects"]:
         raise InputError("needs an 'objects:' list", path=str(p),
                          expected="objects: [{name, hsv: [[H,S,V],[H,S,V]], min_area, label, hand}]")
