@@ -12,7 +12,14 @@ from pathlib import Path
 
 def _input_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("path", help="*.demo.json, a KIT Bimanual take folder, or an OpenPose JSON folder")
-    p.add_argument("--format", choices=["demo", "kit-bimacs", "openpose"], help="input format (autodetected)")
+    p.add_argument("--format", choices=["demo", "kit-bimacs", "openpose", "something-else"],
+                   help="input format (autodetected)")
+    p.add_argument("--video", help="Something-Else: the video id in the annotation file")
+    p.add_argument("--image-size", type=int, nargs=2, metavar=("W", "H"),
+                   help="Something-Else: image size in pixels (boxes are clipped to it)")
+    p.add_argument("--names", action="append", metavar="LABEL=NAME",
+                   help="rename an object label before recognition (free text; mapped to the ontology "
+                        "through its synonyms and WordNet), e.g. --names obj0=stapler (repeatable)")
     p.add_argument("--detections", help="COCO results JSON with object detections (OpenPose input)")
     p.add_argument("--classes", help="category id -> name file for --detections")
     p.add_argument("--fps", type=cliargs.fps, help="frame rate where the input carries none (0 < fps <= 1000)")
@@ -25,12 +32,52 @@ def _input_args(p: argparse.ArgumentParser) -> None:
 
 def _load(args):
     from pbd_bt.observe.load import load_input
-    return load_input(args.path, args.format, fps=args.fps, units=args.units, up_axis=args.up_axis,
-                      project_2d=args.project_2d, detections=args.detections, classes=args.classes)
+    demo = load_input(args.path, args.format, fps=args.fps, units=args.units, up_axis=args.up_axis,
+                      project_2d=args.project_2d, detections=args.detections, classes=args.classes,
+                      video=args.video, image_size=args.image_size)
+    if args.names:
+        demo = _rename(demo, args.names)
+    return demo
+
+
+def _rename(demo, pairs):
+    """``--names INSTANCE_OR_LABEL=NAME``: the user's names for objects (free text)."""
+    from pbd_bt.errors import InputError
+    from pbd_bt.observe.demonstration import ObjectTrack
+    from pbd_bt.reading import printable
+    objs = dict(demo.objects)
+    for item in pairs:
+        key, sep, name = item.partition("=")
+        key, name = key.strip(), name.strip()
+        if not sep or not key or not name or len(name) > 200:
+            raise InputError(f"--names {printable(item, 60)}", expected="INSTANCE_OR_LABEL=NAME (name <= 200 chars)")
+        hit = [k for k, o in objs.items() if k == key or o.label == key]
+        if not hit:
+            raise InputError(f"--names: no object {printable(key, 40)}",
+                             expected=f"one of {', '.join(objs) or '(no objects)'}")
+        for k in hit:
+            o = objs[k]
+            objs[k] = ObjectTrack(o.instance, name, o.box, o.score)
+    meta = dict(demo.meta)
+    meta["names_given"] = list(pairs)
+    return demo.with_(objects=objs, meta=meta)
+
+
+def _record_names(demo):
+    """Record in the demonstration's metadata how every object label maps to the ontology."""
+    from pbd_bt.knowledge.ontology import Ontology
+    onto = Ontology.load()
+    maps = {k: onto.map_name(o.label).to_json() for k, o in demo.objects.items()}
+    for k, m in maps.items():
+        if m["via"] not in ("class", "label", "class_map"):
+            print(f"  name: {k}: {onto.map_name(demo.objects[k].label).describe()}")
+    meta = dict(demo.meta)
+    meta["name_mappings"] = maps
+    return demo.with_(meta=meta)
 
 
 def cmd_import(args) -> int:
-    demo = _load(args)
+    demo = _record_names(_load(args))
     demo.save(args.output)
     print(f"{args.output}: {demo.summary()}")
     return 0
@@ -51,6 +98,9 @@ def cmd_recognise(args) -> int:
     seq.save(out)
     print(f"{demo.summary()}")
     print(f"active: {', '.join(rec.scene.active) or '-'}; passive: {', '.join(rec.scene.passive) or '-'}")
+    for k, m in (seq.extra.get("name_mappings") or {}).items():
+        print(f"name: {k}: {m['name']!r} -> {m['class'] or 'not a handled object'} (via {m['via']}, "
+              f"confidence {m['confidence']:.2f}{'; ' + ' > '.join(m['path']) if m['path'] else ''})")
     print(seq.describe())
     print(f"wrote {out}")
     return 0

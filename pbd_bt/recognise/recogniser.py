@@ -212,6 +212,9 @@ class Episode:
     max_disp: float
     starts_at_rest: bool       # the episode begins with the object resting (a pick is visible)
     near_fraction: float
+    #: the object is in the hand when it is first seen (the clip starts mid-action): a hold from
+    #: its first frame, whose place is recognised without a pick
+    held_from_start: bool = False
 
 
 def _rest_centroid(c: np.ndarray, lo: int, hi: int) -> np.ndarray | None:
@@ -240,6 +243,32 @@ def lift_height(fd: FrameData, obj: str, start: int, end: int) -> float:
     rise = np.nan_to_num(under[start:end + 1] - float(np.median(seg)), nan=-np.inf)
     held = np.lib.stride_tricks.sliding_window_view(rise, k).min(axis=1)
     return float(max(0.0, held.max()))
+
+
+def lower_height(fd: FrameData, obj: str, start: int, end: int) -> float:
+    """How far ``obj``'s underside came down during ``start..end`` onto where it rests at the
+    end (px or m, along ``up``; held th_n/2 frames): the mirror of :func:`lift_height` for a
+    hold seen only from the middle - an object put down is lowered onto its support."""
+    settle = max(2, fd.th_n // 2)
+    under = fd.underside_height(obj)
+    seg = under[max(end - settle, 0):end + settle + 1]
+    seg = seg[np.isfinite(seg)]
+    k = max(1, fd.th_n // 2)
+    if not len(seg) or end - start + 1 < k:
+        return 0.0
+    above = np.nan_to_num(under[start:end + 1] - float(np.median(seg)), nan=-np.inf)
+    held = np.lib.stride_tricks.sliding_window_view(above, k).min(axis=1)
+    return float(max(0.0, held.max()))
+
+
+def _in_hand_when_first_seen(fd: FrameData, ep: Episode) -> bool:
+    """The episode begins where the object is first seen (within th_n frames) and the hand is
+    at it then: the demonstration starts with the object already held."""
+    seen = np.nonzero(np.isfinite(fd.boxes[ep.obj]).all(axis=1))[0]
+    if not len(seen) or ep.start > seen[0] + fd.th_n:
+        return False
+    near = fd.eval('C5', h=ep.hand, o=ep.obj)[seen[0]:seen[0] + fd.th_n + 1]
+    return bool(near.any())
 
 
 def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -> list[Episode]:
@@ -295,7 +324,16 @@ def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -
         rise, need = lift_height(fd, ep.obj, ep.start, ep.end), fd.rise_for(ep.obj)
         if rise >= need:
             carried.append(ep)
-        elif rejected is not None:
+            continue
+        if _in_hand_when_first_seen(fd, ep):
+            drop = lower_height(fd, ep.obj, ep.start, ep.end)
+            if drop >= need:
+                # already held at the first frame and then lowered onto a support: a hold from
+                # the start, its place visible, its pick not (it is not invented)
+                import dataclasses
+                carried.append(dataclasses.replace(ep, starts_at_rest=False, held_from_start=True))
+                continue
+        if rejected is not None:
             rejected.append({"action": "hold", "hand": ep.hand, "object": ep.obj, "frames": [ep.start, ep.end],
                              "why": f"not lifted: its underside rose by {rise:.3g} (< {need:.3g}) above where it "
                                     "was when the contact began (slid, knocked or uncovered)"})
@@ -580,14 +618,22 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
         same_hand_others = [x for x in episodes if x.hand != ep.hand]
         accepted = [d for d in defs if d.object.accepts(info)]
         starts = [a for d in accepted if d.phase == "hold_start" and (a := _hold_start(fd, ep, d))]
+        if ep.end >= fd.n - 1:
+            # the clip ends while the object is held: the pick stands, its place was not seen
+            starts = [Action(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame,
+                             round(a.confidence * 0.9, 3), a.constraints + ("ends_holding",)) for a in starts]
         actions += starts
         for d in accepted:
             if d.phase == "hold_end":
                 # a place ends a pick: without one in this hold (the object was already moving
                 # when the hand came, or was first seen in it) the "place" is as likely a hand
                 # leaving an object it never held
-                a, why = _hold_end(fd, ep, d) if starts else (None, "no pick in this hold (the object "
-                                                               "was not resting when the contact began)")
+                a, why = _hold_end(fd, ep, d) if starts or ep.held_from_start else (
+                    None, "no pick in this hold (the object was not resting when the contact began)")
+                if a and ep.held_from_start:
+                    # confidence says what was not seen: the grasp (the clip starts mid-hold)
+                    a = Action(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame,
+                               round(a.confidence * 0.8, 3), a.constraints + ("held_from_start",))
                 if a:
                     actions.append(a)
                 else:
