@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 
 from pbd_bt.errors import PbdBtError
-from pbd_bt.execute.sim.geometry import ObjectGeometry, Part, Pose, quat_from_axis_angle, quat_mul, yaw_quat
+from pbd_bt.execute.sim.geometry import ObjectGeometry, Part, Pose, quat_from_axis_angle, quat_mul, quat_to_mat, yaw_quat
 from pbd_bt.execute.sim.scene_spec import ObjectPose, ObjectSpec, SceneSpec
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -100,7 +100,7 @@ class SimEnv:
     """A built scene. ``step()`` advances one physics step (``timestep`` s)."""
 
     def __init__(self, spec: SceneSpec, seed: int = 0, *, render: bool = False,
-                 initial_poses: dict[str, ObjectPose] | None = None):
+                 initial_poses: dict[str, ObjectPose] | None = None, robot=None, base_pose: Pose | None = None):
         self.spec = spec
         self.seed = int(seed)
         self.render = bool(render)
@@ -128,7 +128,10 @@ class SimEnv:
         self.step_callbacks: list[Callable[["SimEnv"], None]] = []
         self.controller: Callable[["SimEnv"], None] | None = None
         self._build_table()
-        self._build_robot()
+        if robot is None:
+            from pbd_bt.execute.sim.robots import get_robot
+            robot = get_robot(spec.robot.model)
+        self._build_robot(robot, base_pose)
         self.poses = initial_poses or spec.sample_poses(self.seed)
         self.objects: dict[str, SimObject] = {}
         rng = np.random.default_rng(self.seed + 7919)
@@ -171,52 +174,139 @@ class SimEnv:
             g.add_box_visual(pose=sapien.Pose([0, 0, -0.80]), half_size=[3, 3, 0.02], material=[0.8, 0.8, 0.78])
         self.floor = g.build_static(name="floor")
 
-    def _build_robot(self) -> None:
+    def _build_robot(self, robot, base_pose: Pose | None) -> None:
+        """Load ``robot`` (a :class:`~pbd_bt.execute.sim.robots.RobotDescription`): a fixed robot
+        at the scene's mounting point on the table top, a mobile one with its root on the floor
+        and its planar base joints at ``base_pose`` (default: facing the table from its -x side,
+        well back). Links ignore gravity (ideal gravity compensation); every joint is a PD drive."""
         sapien = _sapien()
         r = self.spec.robot
+        self.robot_desc = robot
+        files = robot.files()
+        g = robot.gripper
         loader = self.scene.create_urdf_loader()
         loader.fix_root_link = True
-        loader.set_link_material("panda_leftfinger", 2.0, 2.0, 0.0)
-        loader.set_link_material("panda_rightfinger", 2.0, 2.0, 0.0)
-        loader.set_link_patch_radius("panda_leftfinger", 0.1)
-        loader.set_link_patch_radius("panda_rightfinger", 0.1)
-        loader.set_link_min_patch_radius("panda_leftfinger", 0.1)
-        loader.set_link_min_patch_radius("panda_rightfinger", 0.1)
-        ab = loader.load_file_as_articulation_builder(panda_urdf())
+        for name in g.finger_links:
+            loader.set_link_material(name, g.link_friction, g.link_friction, 0.0)
+            loader.set_link_patch_radius(name, robot.link_patch_radius)
+            loader.set_link_min_patch_radius(name, robot.link_patch_radius)
+        ab = loader.load_file_as_articulation_builder(files.sim_urdf)
         if not self.render:
             for lb in ab.link_builders:
                 lb.visual_records = []
-        ab.set_initial_pose(sapien.Pose([r.base[0], r.base[1], 0.0], yaw_quat(r.base_yaw)))
+        if robot.mobile:
+            root = Pose.from_pq([0.0, 0.0, robot.base.floor_z])
+            if base_pose is None:
+                t = self.spec.table
+                base_pose = Pose.from_pq([t.center[0] - t.size[0] / 2 - 0.6, t.center[1], robot.base.floor_z])
+        else:
+            root = Pose.from_pq([r.base[0], r.base[1], 0.0], yaw_quat(r.base_yaw))
+            base_pose = root
+        self.root_pose = root
+        ab.set_initial_pose(sapien.Pose(list(root.p), list(root.q)))
         self.robot = ab.build(fix_root_link=True)
-        self.robot.set_name("panda")
-        self.base_pose = Pose.from_pq([r.base[0], r.base[1], 0.0], yaw_quat(r.base_yaw))
+        self.robot.set_name(robot.name)
         self.links = {l.name: l for l in self.robot.links}
-        self.tcp = self.links[TCP_LINK]
-        self.hand = self.links["panda_hand"]
-        self.fingers = [self.links[n] for n in FINGER_LINKS]
+        self.tcp = self.links[robot.move_group]
+        self.hand = self.links[g.hand_link]
+        self.fingers = [self.links[n] for n in g.finger_links]
         joints = {j.name: j for j in self.robot.active_joints}
-        self.arm_joints = [joints[n] for n in ARM_JOINTS]
-        self.finger_joints = [joints[n] for n in FINGER_JOINTS]
+        order = {j.name: i for i, j in enumerate(self.robot.active_joints)}
+        self.n_dof_full = len(order)
+        self.dof = robot.dof
+        self.arm_joints = [joints[n] for n in robot.planning_joints]
+        self.finger_joints = [joints[n] for n in g.joints]
+        self.base_joints = [joints[n] for n in robot.base.joints]
+        self.head_joints = [joints[n] for n in robot.head.joints] if robot.head is not None else []
+        self._arm_idx = np.array([order[n] for n in robot.planning_joints])
+        self._finger_idx = np.array([order[n] for n in g.joints])
+        self._base_idx = np.array([order[n] for n in robot.base.joints], dtype=int)
+        self._head_idx = np.array([order[j.name] for j in self.head_joints], dtype=int)
         for l in self.robot.links:
             l.disable_gravity = True
-        q0 = np.array(r.qpos, dtype=float)
-        self.robot.set_qpos(q0)
-        self.robot.set_qvel(np.zeros(9))
-        for j, q in zip(self.arm_joints, q0[:7]):
-            j.set_drive_properties(ARM_STIFFNESS, ARM_DAMPING, ARM_FORCE_LIMIT, "force")
+            if not robot.self_collisions:
+                # PhysX skips pairs whose third group words share a bit: no self-contacts.
+                for sh in l.get_collision_shapes():
+                    cg = list(sh.get_collision_groups())
+                    sh.set_collision_groups([cg[0], cg[1], cg[2] | (1 << 30), cg[3]])
+        q_arm = robot.rest_from_scene(r.model, r.qpos)
+        fingers = np.asarray(r.qpos[robot.dof:robot.dof + len(g.joints)], dtype=float) \
+            if robot.urdf_scene_model and r.model == robot.urdf_scene_model else np.full(len(g.joints), g.open)
+        full = np.zeros(self.n_dof_full)
+        full[self._arm_idx] = q_arm
+        full[self._finger_idx] = fingers
+        for name, v in robot.sim_fixed_joints:
+            full[order[name]] = v
+        self.base_target = np.zeros(len(self._base_idx))
+        if robot.mobile:
+            self.base_target = self._base_q(base_pose)
+            full[self._base_idx] = self.base_target
+        self.head_target = np.zeros(len(self._head_idx))
+        self._fixed_targets = {order[n]: v for n, v in robot.sim_fixed_joints}
+        self.robot.set_qpos(full)
+        self.robot.set_qvel(np.zeros(self.n_dof_full))
+        for i, (j, q) in enumerate(zip(self.arm_joints, q_arm)):
+            gn = robot.gains_of(i)
+            j.set_drive_properties(gn.stiffness, gn.damping, gn.force_limit, "force")
             j.set_drive_target(float(q))
             j.set_drive_velocity_target(0.0)
-        for j, q in zip(self.finger_joints, q0[7:]):
-            j.set_drive_properties(FINGER_STIFFNESS, FINGER_DAMPING, FINGER_FORCE_LIMIT, "force")
+        for j, q in zip(self.finger_joints, fingers):
+            j.set_drive_properties(g.gains.stiffness, g.gains.damping, g.gains.force_limit, "force")
             j.set_drive_target(float(q))
+        if robot.mobile:
+            bg = robot.base.gains
+            for j, q in zip(self.base_joints, self.base_target):
+                j.set_drive_properties(bg.stiffness, bg.damping, bg.force_limit, "force")
+                j.set_drive_target(float(q))
+        if robot.head is not None:
+            hg = robot.head.gains
+            for j in self.head_joints:
+                j.set_drive_properties(hg.stiffness, hg.damping, hg.force_limit, "force")
+        for idx, v in self._fixed_targets.items():
+            jt = self.robot.active_joints[idx]
+            jt.set_drive_properties(1e3, 1e2, 100.0, "force")
+            jt.set_drive_target(float(v))
         self.robot.set_solver_position_iterations(12)
         self.robot.set_solver_velocity_iterations(1)
-        self.arm_target = q0[:7].copy()
-        self.arm_vel_target = np.zeros(7)
-        #: Feed-forward joint torques (7,) for this step (inverse dynamics of the timed path).
-        self.arm_torque_ff = np.zeros(7)
+        self.arm_target = np.asarray(q_arm, dtype=float).copy()
+        self.arm_vel_target = np.zeros(self.dof)
+        #: Feed-forward joint forces (dof,) for this step (inverse dynamics of the timed path).
+        self.arm_torque_ff = np.zeros(self.dof)
+        self.base_vel_target = np.zeros(len(self._base_idx))
         self.pinocchio = self.robot.create_pinocchio_model()
-        self.gripper_target = float(q0[7])
+        self.gripper_target = float(fingers[0])
+        self.gripper_open = float(g.open)
+
+    @staticmethod
+    def _base_q(base_pose: Pose) -> np.ndarray:
+        """Planar base joint values (x, y, yaw) of a base pose."""
+        R = quat_to_mat(base_pose.q)
+        return np.array([float(base_pose.p[0]), float(base_pose.p[1]), math.atan2(R[1, 0], R[0, 0])])
+
+    @property
+    def base_pose(self) -> Pose:
+        """Where the robot's base stands now (world): the planar base joints' targets for a
+        mobile robot (the drives hold them within a fraction of a millimetre), else the mount."""
+        if not self.robot_desc.mobile:
+            return self.root_pose
+        x, y, yaw = self.base_target
+        return Pose.from_pq([x, y, self.robot_desc.base.floor_z], yaw_quat(float(yaw)))
+
+    def look_at(self, point) -> None:
+        """Point the head (if any) at ``point`` (world, (3,)): pan about the vertical, tilt down."""
+        h = self.robot_desc.head
+        if h is None:
+            return
+        p = self.links[h.link].entity_pose
+        d = np.asarray(point, dtype=float) - np.asarray(p.p)
+        base = self.base_pose
+        yaw_b = float(self.base_target[2]) if self.robot_desc.mobile else 0.0
+        pan = math.atan2(d[1], d[0]) - yaw_b
+        pan = (pan + math.pi) % (2 * math.pi) - math.pi
+        tilt = math.atan2(-d[2], math.hypot(d[0], d[1]))
+        lims = [j.get_limits()[0] for j in self.head_joints]
+        self.head_target = np.array([float(np.clip(pan, *lims[0])), float(np.clip(tilt, *lims[1]))])
+        del base
 
     def _add_part(self, builder, part: Part, material, density: float, colour) -> None:
         sapien = _sapien()
@@ -351,22 +441,34 @@ class SimEnv:
         for j, q, qd in zip(self.arm_joints, self.arm_target, self.arm_vel_target):
             j.set_drive_target(float(q))
             j.set_drive_velocity_target(float(qd))
+        if not (np.isfinite(self.base_target).all() and np.isfinite(self.base_vel_target).all()
+                and np.isfinite(self.head_target).all()):
+            raise NonFiniteTarget("a non-finite base or head target reached the simulator interface; not stepped")
         for j in self.finger_joints:
             j.set_drive_target(self.gripper_target)
-        self.robot.set_qf(np.concatenate([self.arm_torque_ff, [0.0, 0.0]]))
+        for j, q, qd in zip(self.base_joints, self.base_target, self.base_vel_target):
+            j.set_drive_target(float(q))
+            j.set_drive_velocity_target(float(qd))
+        for j, q in zip(self.head_joints, self.head_target):
+            j.set_drive_target(float(q))
+        qf = np.zeros(self.n_dof_full)
+        qf[self._arm_idx] = self.arm_torque_ff
+        self.robot.set_qf(qf)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Arm torques (M, 7) that produce accelerations ``qdd`` at ``q``, ``qd`` (each (M, 7)):
-        M(q) qdd + C(q, qd) qd, without gravity (the links ignore it)."""
+        """Planning-joint forces (M, dof) that produce accelerations ``qdd`` at ``q``, ``qd`` (each
+        (M, dof)): M(q) qdd + C(q, qd) qd, without gravity (the links ignore it); the other joints
+        (base, head, fingers) held where they are."""
         out = np.zeros_like(qdd)
-        full = np.zeros(9)
-        fv = np.zeros(9)
+        full = np.asarray(self.robot.get_qpos(), dtype=float).copy()
+        fv = np.zeros(self.n_dof_full)
+        full[self._finger_idx] = self.gripper_target
+        ix = self._arm_idx
         for i in range(len(q)):
-            full[:7] = q[i]
-            full[7:] = self.gripper_target
-            fv[:7] = qd[i]
-            M = self.pinocchio.compute_generalized_mass_matrix(full)[:7, :7]
-            C = self.pinocchio.compute_coriolis_matrix(full, fv)[:7, :7]
+            full[ix] = q[i]
+            fv[ix] = qd[i]
+            M = self.pinocchio.compute_generalized_mass_matrix(full)[np.ix_(ix, ix)]
+            C = self.pinocchio.compute_coriolis_matrix(full, fv)[np.ix_(ix, ix)]
             out[i] = M @ qdd[i] + C @ qd[i]
         return out
 
@@ -384,11 +486,19 @@ class SimEnv:
 
     # ------------------------------------------------------------------ sensing
     def qpos(self) -> np.ndarray:
-        """Full Panda qpos (9,): 7 arm joints, 2 fingers."""
-        return np.asarray(self.robot.get_qpos(), dtype=float)
+        """The robot's joint positions (dof + fingers,): the planning joints (the Panda's 7 arm
+        joints; the Fetch's torso and 7 arm joints), then the fingers."""
+        q = np.asarray(self.robot.get_qpos(), dtype=float)
+        return np.concatenate([q[self._arm_idx], q[self._finger_idx]])
 
     def qvel(self) -> np.ndarray:
-        return np.asarray(self.robot.get_qvel(), dtype=float)
+        """Joint velocities, ordered as :meth:`qpos`."""
+        v = np.asarray(self.robot.get_qvel(), dtype=float)
+        return np.concatenate([v[self._arm_idx], v[self._finger_idx]])
+
+    def base_q(self) -> np.ndarray:
+        """A mobile base's planar joints (x m, y m, yaw rad) now; (0,) for a fixed robot."""
+        return np.asarray(self.robot.get_qpos(), dtype=float)[self._base_idx]
 
     def tcp_pose(self) -> Pose:
         p = self.tcp.entity_pose

@@ -101,21 +101,49 @@ class PlanResult:
 class MotionPlanner:
     """mplib planner for the Panda at ``base_pose`` (world frame)."""
 
-    def __init__(self, urdf: str, base_pose: Pose, limits: Limits = DEFAULT_LIMITS, *, seed: int = 0):
+    def __init__(self, robot: "RobotDescription | str", base_pose: Pose, limits: Limits | None = None, *,
+                 seed: int = 0):
         import mplib
         from mplib.pymp.collision_detection import fcl
 
+        from pbd_bt.execute.sim.robots import RobotDescription, get_robot
+
+        if not isinstance(robot, RobotDescription):
+            robot = get_robot("panda")  # a bare URDF path: the Panda (the only robot before descriptions)
+        self.robot = robot
+        files = robot.files()
         self._fcl = fcl
-        self.limits = limits
-        self.planner = mplib.Planner(urdf=urdf, srdf=urdf.replace(".urdf", ".srdf"), move_group=MOVE_GROUP,
+        self.limits = limits = limits or Limits.of(robot)
+        self.planner = mplib.Planner(urdf=files.plan_urdf, srdf=files.plan_srdf, move_group=robot.move_group,
                                      joint_vel_limits=limits.vel, joint_acc_limits=limits.acc)
         self.planner.set_base_pose(np.asarray(base_pose.pq(), dtype=float))
         self.base_pose = base_pose
         self.world = self.planner.planning_world
         self.pin = self.planner.pinocchio_model
-        self.tcp_index = self.planner.link_name_2_idx[MOVE_GROUP]
+        self.tcp_index = self.planner.link_name_2_idx[robot.move_group]
+        #: The planning joints' positions in the full (pinocchio) vector; their names must be the
+        #: description's planning joints, in order.
+        self.idx = np.asarray(self.planner.move_group_joint_indices, dtype=int)
+        names = [self.planner.user_joint_names[i] for i in self.idx]
+        if tuple(names) != tuple(robot.planning_joints):
+            raise ValueError(f"robot {robot.name}: the move group {robot.move_group} moves {names}, "
+                             f"the description plans {list(robot.planning_joints)}")
+        self.n = robot.dof
+        self.touch_links = robot.gripper.touch_links
         lim = np.asarray(self.planner.joint_limits, dtype=float)
         self.qmin, self.qmax = lim[:, 0].copy(), lim[:, 1].copy()
+        #: Limits of the planning joints (dof,).
+        self.lo, self.hi = self.qmin[self.idx].copy(), self.qmax[self.idx].copy()
+        # The other joints (fingers open, head level) as the full vector holds them.
+        self._template = np.zeros(len(self.qmin))
+        for i, name in enumerate(self.planner.user_joint_names):
+            if name in robot.gripper.joints:
+                self._template[i] = robot.gripper.open
+        self._others = np.array([i for i in range(len(self.qmin)) if i not in set(self.idx.tolist())], dtype=int)
+        self._w = np.asarray(robot.ik_weights or np.ones(self.n), dtype=float)
+        self._room_mask = np.zeros(self.n, dtype=bool)
+        self._room_mask[list(robot.room_joints or range(self.n))] = True
+        self._wrist = np.asarray(robot.wrist_joints or range(max(0, self.n - 3), self.n), dtype=int)
         self.seed = int(seed)
         self._calls = 0
         self._bvh: dict[str, object] = {}
@@ -238,8 +266,13 @@ class MotionPlanner:
         self.attached = None
 
     # ------------------------------------------------------------------ kinematics
+    def set_base(self, base_pose: Pose) -> None:
+        """Move the robot's base (a mobile robot after driving; candidates of "where to stand")."""
+        self.planner.set_base_pose(np.asarray(base_pose.pq(), dtype=float))
+        self.base_pose = base_pose
+
     def fk(self, q: np.ndarray) -> Pose:
-        """TCP pose (world) for arm joints ``q`` (7,) (fingers open)."""
+        """TCP pose (world) for planning joints ``q`` (dof,) (fingers open)."""
         full = self._full(q)
         self.pin.compute_forward_kinematics(full)
         pq = self.pin.get_link_pose(self.tcp_index)
@@ -251,15 +284,18 @@ class MotionPlanner:
         pose turned toward the goal, with the hand pointing down, forward and in between."""
         if self.home is None:
             return []
+        import itertools
+
         yaw = math.atan2(goal_in_base[1], goal_in_base[0])
+        y = self.robot.yaw_joint
+        grid = self.robot.seed_grid
         out = []
-        for dj6 in (0.0, 0.7, 1.2, -0.8):
-            for j7 in (math.pi / 4, -3 * math.pi / 4):
-                q = np.concatenate([self.home, [0.04, 0.04]]).astype(float)
-                q[0] = float(np.clip(yaw, self.qmin[0], self.qmax[0]))
-                q[5] = float(np.clip(q[5] + dj6, self.qmin[5], self.qmax[5]))
-                q[6] = j7
-                out.append(q)
+        for combo in itertools.product(*[vals for _, _, vals in grid]):
+            q = np.asarray(self.home, dtype=float).copy()
+            q[y] = float(np.clip(yaw, self.lo[y], self.hi[y]))
+            for (i, mode, _), v in zip(grid, combo):
+                q[i] = float(np.clip(q[i] + v, self.lo[i], self.hi[i])) if mode == "add" else v
+            out.append(self._full(q))
         return out
 
     def pose_close(self, q: np.ndarray, pose: Pose, pos_tol: float = 1.5e-3, rot_tol: float = 0.02) -> bool:
@@ -271,15 +307,23 @@ class MotionPlanner:
         return 2.0 * math.acos(min(1.0, dq)) <= rot_tol
 
     def limit_room(self, q: np.ndarray) -> float:
-        """Smallest distance (rad) of any arm joint of ``q`` from its limits."""
-        q = np.asarray(q, dtype=float)[:7]
-        return float(np.min(np.minimum(q - self.qmin[:7], self.qmax[:7] - q)))
+        """Smallest distance (rad) of any arm joint of ``q`` from its limits (the description's
+        ``room_joints``: a torso's travel in m is left out)."""
+        q = np.asarray(q, dtype=float)[: self.n]
+        room = np.minimum(q - self.lo, self.hi - q)
+        return float(np.min(room[self._room_mask]))
 
     def _full(self, q: np.ndarray) -> np.ndarray:
+        """The full pinocchio vector for planning vector ``q`` (dof,) (others: fingers open)."""
         q = np.asarray(q, dtype=float)
-        if q.shape[0] == 9:
+        if q.shape[0] == len(self.qmin):
             return q.copy()
-        return np.concatenate([q, [0.04, 0.04]])
+        full = self._template.copy()
+        full[self.idx] = q[: self.n]
+        return full
+
+    def _group(self, full: np.ndarray) -> np.ndarray:
+        return np.asarray(full, dtype=float)[self.idx]
 
     def collisions(self, q: np.ndarray, *, attached: bool = True, ignore: Iterable[str] = (),
                    touch: Iterable[str] = ()) -> list[str]:
@@ -287,7 +331,7 @@ class MotionPlanner:
         a touchable object's name (hit by the palm or the arm), or ``held:<name>`` (the held
         object hits ``name``). Objects in ``ignore`` are left out; objects in ``touch`` may
         touch the fingers only (the object being grasped)."""
-        q7 = np.asarray(q, dtype=float)[:7]
+        q7 = np.asarray(q, dtype=float)[: self.n]
         self.world.set_use_attach(False)
         self.world.set_use_point_cloud(False)
         ign = set(ignore)
@@ -301,7 +345,7 @@ class MotionPlanner:
                 other = "self"
             else:
                 other = next((n for n in names if n != "robot"), "?")
-            if other in tch and (c.link_name1 in FINGER_LINKS or c.link_name2 in FINGER_LINKS):
+            if other in tch and (c.link_name1 in self.touch_links or c.link_name2 in self.touch_links):
                 continue
             if other not in ign:
                 out.append(other)
@@ -340,7 +384,7 @@ class MotionPlanner:
         rng = self._rng()
         for _ in range(restarts):
             q = rng.uniform(self.qmin, self.qmax)
-            q[7:] = 0.04
+            q[self._others] = self._template[self._others]
             seeds.append(q)
         sols: list[np.ndarray] = []
         any_reach = False
@@ -357,31 +401,32 @@ class MotionPlanner:
             if np.any(q < self.qmin - 1e-4) or np.any(q > self.qmax + 1e-4):
                 continue
             # CLIK's flag is about its error twist (and JL clamping); confirm the pose itself.
-            if not ok and not self.pose_close(q[:7], pose):
-                continue
-            if ok and not self.pose_close(q[:7], pose):
+            qg = self._group(q)
+            if not self.pose_close(qg, pose):
                 continue
             any_reach = True
-            if check_collision and self.collisions(q[:7], attached=attached, ignore=ign, touch=tch):
+            if check_collision and self.collisions(qg, attached=attached, ignore=ign, touch=tch):
                 continue
-            sols.append(q[:7])
+            sols.append(qg)
             if len(sols) >= max_solutions:
                 break
         if not sols:
             return None, ("collision" if any_reach else "unreachable")
-        qs = np.asarray(q_seed, dtype=float)[:7]
-        w = np.array([1.5, 1.5, 1.2, 1.0, 0.8, 0.6, 0.4])
-        lo, hi = self.qmin[:7], self.qmax[:7]
+        qs = np.asarray(q_seed, dtype=float)[: self.n]
+        w = self._w
+        lo, hi = self.lo, self.hi
+        rm = self._room_mask
+        wr = self._wrist
 
         mid, half = (lo + hi) / 2, (hi - lo) / 2
 
         def cost(q: np.ndarray) -> float:
             # Near a joint limit the next straight-line motion (lift, tilt) has no room: avoid.
-            room = np.minimum(q - lo, hi - q)
+            room = np.minimum(q - lo, hi - q)[rm]
             c = float(np.sum(w * np.abs(q - qs)) + 8.0 * np.sum(np.maximum(0.0, 0.35 - room)))
             if prefer_room:
-                # Wrist joints (5, 6, 7) near mid-range leave the most room to tilt.
-                c = 0.3 * c + 2.0 * float(np.sum(((q[4:] - mid[4:]) / half[4:]) ** 2)) \
+                # Wrist joints near mid-range leave the most room to tilt.
+                c = 0.3 * c + 2.0 * float(np.sum(((q[wr] - mid[wr]) / half[wr]) ** 2)) \
                     + 8.0 * float(np.sum(np.maximum(0.0, 0.6 - room)))
             return c
 
@@ -413,13 +458,13 @@ class MotionPlanner:
                        check_collision: bool = True, touch: Iterable[str] = ()) -> tuple[np.ndarray | None, str]:
         """Joint waypoints following TCP ``poses`` (world), IK warm-started from the previous
         point; (None, reason) when a pose has no solution nearby or the path collides."""
-        qs = [np.asarray(q_start, dtype=float)[:7]]
+        qs = [np.asarray(q_start, dtype=float)[: self.n]]
         ign = tuple(ignore)
         for pose in poses:
             goal = (self.base_pose.inv() * pose).pq()
             q, ok, _ = self.pin.compute_IK_CLIK_JL(self.tcp_index, goal, self._full(qs[-1]), self.qmin,
                                                    self.qmax, *IK_LOCAL)
-            q = np.asarray(q, dtype=float)[:7]
+            q = self._group(q)
             if not self.pose_close(q, pose):
                 return None, "unreachable"
             if np.max(np.abs(q - qs[-1])) > max_jump:
@@ -434,8 +479,8 @@ class MotionPlanner:
              attached: bool = True, allow_rrt: bool = True, rrt_time: float = 5.0) -> PlanResult:
         """A collision-free joint path from ``q_start`` to ``q_goal`` (both (7,))."""
         t0 = time.perf_counter()
-        qa = np.asarray(q_start, dtype=float)[:7]
-        qb = np.asarray(q_goal, dtype=float)[:7]
+        qa = np.asarray(q_start, dtype=float)[: self.n]
+        qb = np.asarray(q_goal, dtype=float)[: self.n]
         ign = tuple(ignore)
         direct = np.array([qa, qb])
         if self.path_free(direct, attached=attached, ignore=ign):
@@ -476,7 +521,7 @@ class MotionPlanner:
         """RRT-Connect in joint space with a seeded generator (deterministic, unlike OMPL's in
         mplib 0.1.1), then seeded shortcutting. Returns waypoints (N, 7) or None."""
         rng = self._rng()
-        lo, hi = self.qmin[:7], self.qmax[:7]
+        lo, hi = self.lo, self.hi
         ign = tuple(ignore)
         t_end = time.perf_counter() + max_time
 

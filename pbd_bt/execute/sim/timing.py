@@ -26,7 +26,8 @@ MPLIB_DEFAULT_ACC = np.ones(7)
 
 @dataclass(frozen=True)
 class Limits:
-    """Joint velocity (rad/s) and acceleration (rad/s²) limits, each (7,)."""
+    """Joint velocity (rad/s, m/s for a prismatic joint) and acceleration (rad/s², m/s²) limits,
+    each (dof,): one per planning joint."""
 
     vel: np.ndarray
     acc: np.ndarray
@@ -34,6 +35,11 @@ class Limits:
     @staticmethod
     def panda(vel_scale: float = 1.0, acc_scale: float = 0.5) -> "Limits":
         return Limits(URDF_VEL_LIMITS * vel_scale, DATASHEET_ACC_LIMITS * acc_scale)
+
+    @staticmethod
+    def of(robot) -> "Limits":
+        """A robot description's limits (:class:`~pbd_bt.execute.sim.robots.RobotDescription`)."""
+        return Limits(np.asarray(robot.vel_limits, dtype=float), np.asarray(robot.acc_limits, dtype=float))
 
     def scaled(self, vel: float = 1.0, acc: float = 1.0) -> "Limits":
         return Limits(self.vel * vel, self.acc * acc)
@@ -184,8 +190,8 @@ def mplib_default_timing(waypoints: np.ndarray) -> float:
     ta.setup_logging("WARNING")
     ss = np.linspace(0, 1, wp.shape[0])
     path = ta.SplineInterpolator(ss, wp)
-    inst = algo.TOPPRA([constraint.JointVelocityConstraint(MPLIB_DEFAULT_VEL[: wp.shape[1]]),
-                        constraint.JointAccelerationConstraint(MPLIB_DEFAULT_ACC[: wp.shape[1]])],
+    inst = algo.TOPPRA([constraint.JointVelocityConstraint(np.ones(wp.shape[1])),
+                        constraint.JointAccelerationConstraint(np.ones(wp.shape[1]))],
                        path, parametrizer="ParametrizeConstAccel")
     traj = inst.compute_trajectory()
     if traj is None:

@@ -76,9 +76,10 @@ class SimWorld:
                  video: str | Path | None = None, video_fps: float = 12.0, limits: Limits | None = None,
                  steps_per_poll: int = 6, job_budget_s: float = 60.0, job_wall_budget_s: float = 120.0,
                  pour_threshold: float = 0.6, remove: Iterable[str] = (),
-                 known_classes: Iterable[str] | None = None):
-        from pbd_bt.execute.sim.env import SimEnv, panda_urdf
+                 known_classes: Iterable[str] | None = None, robot: str | None = None):
+        from pbd_bt.execute.sim.env import SimEnv
         from pbd_bt.execute.sim.planner import MotionPlanner
+        from pbd_bt.execute.sim.robots import RobotDescription, get_robot
 
         spec = scene if isinstance(scene, SceneSpec) else load_scene(scene, known_classes=known_classes)
         remove = tuple(remove)
@@ -86,17 +87,25 @@ class SimWorld:
             spec = spec.without(*remove)
         self.spec = spec
         self.seed = int(seed)
-        self.limits = limits or Limits.panda()
+        #: The robot (a :class:`~pbd_bt.execute.sim.robots.RobotDescription`): ``robot`` by name
+        #: (``--robot``), else the one the scene mounts.
+        self.robot = robot if isinstance(robot, RobotDescription) else get_robot(robot or spec.robot.model)
+        self.limits = limits or Limits.of(self.robot)
         self.steps_per_poll = int(steps_per_poll)
         self.job_budget_s = float(job_budget_s)
         self.job_wall_budget_s = float(job_wall_budget_s)
         self.pour_threshold = float(pour_threshold)
         self.recorder = None
         render = render or video is not None
-        self.env = SimEnv(spec, self.seed, render=render)
-        self.planner = MotionPlanner(panda_urdf(), self.env.base_pose, self.limits, seed=self.seed)
+        self.env = SimEnv(spec, self.seed, render=render, robot=self.robot)
+        self.planner = MotionPlanner(self.robot, self.env.base_pose, self.limits, seed=self.seed)
         self.planner.set_table(spec.table.size, spec.table.center, spec.table.thickness)
-        self.planner.home = np.asarray(spec.robot.qpos[:7], dtype=float)
+        self.planner.home = self.robot.rest_from_scene(spec.robot.model, spec.robot.qpos)
+        #: A mobile robot's "where to stand" step and planar drive (None for a fixed robot).
+        self.stand = None
+        if self.robot.mobile:
+            from pbd_bt.execute.sim.robots.stand import StandPlanner
+            self.stand = StandPlanner(self)
         self.held: str | None = None
         self.grasp_in_tcp: Pose | None = None  # object pose in the TCP frame while held
         self.grasp_kind: str = ""
