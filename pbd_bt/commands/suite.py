@@ -5,7 +5,26 @@ from __future__ import annotations
 
 def cmd_suite(args) -> int:
     from pbd_bt.recognise.params import Params
+    from pbd_bt.recognise import open_suites
     from pbd_bt.recognise.suite import run_suite, write_report
+    if open_suites.is_something_else_folder(args.dataset):
+        from pathlib import Path
+        from pbd_bt.fileio import write_json_atomic
+        res = open_suites.run_something_else(args.dataset, Params.load(args.params), baseline=not args.no_baseline,
+                                             action_files=args.actions or ())
+        print(open_suites.format_something_else(res))
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        write_json_atomic(Path(args.out) / "something_else.json", res)
+        print(f"wrote {Path(args.out) / 'something_else.json'}")
+        return 0
+    if open_suites.is_clips_folder(args.dataset):
+        from pbd_bt.errors import InputError
+        res = open_suites.run_clips(args.dataset, args.out, Params.load(args.params))
+        if res is None:
+            raise InputError("a folder of video clips needs the clip observer (pbd_bt.observe.clips), "
+                             "which this installation lacks", path=str(args.dataset))
+        print(open_suites.format_clips(res))
+        return 0
     res = run_suite(args.dataset, Params.load(args.params), args.actions or (), baseline=not args.no_baseline)
     for name, r in res["variants"].items():
         print(f"=== recogniser: {name}")

@@ -321,8 +321,16 @@ def ontology_category(onto: Any) -> Callable[[str, str], bool]:
         anc = onto.ancestors(c)
         return anc[-2] if len(anc) >= 2 else c
 
+    def generic_match(a: str, b: str) -> bool:
+        # an object of unknown kind (a discovered object_N, HandledObject) can be any labelled
+        # object a hand handles: its category is open
+        try:
+            return a == "HandledObject" and bool(onto.g_m(b))
+        except Exception:  # an unknown class name: no match
+            return False
+
     def same(a: str, b: str) -> bool:
-        return a == b or top(a) == top(b)
+        return a == b or top(a) == top(b) or generic_match(a, b) or generic_match(b, a)
     return same
 
 
