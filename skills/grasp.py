@@ -37,9 +37,11 @@ class Grasp(Skill):
         Port("object", str, description="object to pick up (scene instance name)",
              affordances=("pick",)),
         HAND_PORT,
-        Port("approach_height", float, default=0.10, unit="m", minimum=0.0, maximum=1.0,
-             description="pre-grasp height above the object"),
-        Port("lift_height", float, default=0.10, unit="m", minimum=0.0, maximum=1.0,
+        # The ranges are what the simulator's arm can do: a stand-off under 3 cm leaves no room
+        # to open the fingers, over 25 cm (or a lift over 30 cm) leaves the Panda's workspace.
+        Port("approach_height", float, default=0.10, unit="m", minimum=0.03, maximum=0.25,
+             description="pre-grasp stand-off from the object along the approach"),
+        Port("lift_height", float, default=0.10, unit="m", minimum=0.02, maximum=0.30,
              description="how far to lift the object after closing the gripper"),
     )
     failure_reasons = (FailureReason.OBJECT_MISSING, FailureReason.OBJECT_LOST, FailureReason.PRECONDITION,

@@ -45,7 +45,7 @@ class Place(Skill):
         Port("target", str, default=None, required=False, object_ref=True,
              description="reference object (location: next_to or on)"),
         HAND_PORT,
-        Port("approach_height", float, default=0.10, unit="m", minimum=0.0, maximum=1.0,
+        Port("approach_height", float, default=0.10, unit="m", minimum=0.03, maximum=0.25,
              description="height above the goal before lowering"),
     )
     failure_reasons = (FailureReason.OBJECT_MISSING, FailureReason.PRECONDITION,

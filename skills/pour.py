@@ -35,12 +35,15 @@ class Pour(Skill):
         Port("object", str, description="held container to pour from", affordances=("pour",)),
         Port("target", str, description="object receiving the contents",
              affordances=("accept_pouring",)),
-        Port("tilt_angle", float, default=110.0, unit="deg", minimum=0.0, maximum=180.0,
+        # A tilt under 20 deg pours nothing; a necked container is tilted as far as it takes to
+        # drain whatever is asked (the simulator's pour job).
+        Port("tilt_angle", float, default=110.0, unit="deg", minimum=20.0, maximum=180.0,
              description="tilt of the container from upright"),
-        Port("duration", float, default=1.5, unit="s", minimum=0.1, maximum=60.0,
+        Port("duration", float, default=1.5, unit="s", minimum=0.1, maximum=20.0,
              description="time spent tilted"),
-        Port("pour_height", float, default=0.10, unit="m", minimum=0.0, maximum=1.0,
-             description="height of the container opening above the target"),
+        # At least 3 cm: the lip clears the target's rim at full tilt.
+        Port("pour_height", float, default=0.10, unit="m", minimum=0.03, maximum=0.20,
+             description="height of the container opening (lip) above the target's rim"),
         HAND_PORT,
     )
     failure_reasons = (FailureReason.OBJECT_MISSING, FailureReason.PRECONDITION,

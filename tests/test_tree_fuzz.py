@@ -167,12 +167,12 @@ def leaf(draw, objects=OBJECTS):
     if draw(st.booleans()):
         params["hand"] = draw(st.sampled_from(["left", "right"]))
     if skill == "grasp" and draw(st.booleans()):
-        params["approach_height"] = draw(unit_float)
+        params["approach_height"] = draw(st.floats(0.03, 0.25, allow_nan=False))  # the port's range
     if skill == "pour":
         params["target"] = draw(st.sampled_from([o for o in OBJECTS if o != obj]))
         if draw(st.booleans()):
-            params["tilt_angle"] = draw(st.one_of(st.floats(0, 180, allow_nan=False),
-                                                  st.integers(0, 180), st.just("{tilt}")))
+            params["tilt_angle"] = draw(st.one_of(st.floats(20, 180, allow_nan=False),  # the port's range
+                                                  st.integers(20, 180), st.just("{tilt}")))
     if skill == "place":
         location = draw(st.sampled_from(["original", "pose", "next_to", None]))
         if location is not None:

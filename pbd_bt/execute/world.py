@@ -31,6 +31,8 @@ class FailureReason(str, enum.Enum):
     GRASP_LOST = "grasp_lost"              # object slipped out while moving
     SPILLED = "spilled"                    # too few particles reached the target
     PLACE_FAILED = "place_failed"          # object not resting where it should
+    OFF_TARGET = "off_target"              # a held tool left the region it must work in (e.g. a bowl's opening)
+    KNOCKED_OVER = "knocked_over"          # the motion knocked over or pushed away another object
     TIMEOUT = "timeout"                    # the per-leaf time budget ran out
     UNSUPPORTED = "unsupported"            # the world cannot execute this skill
     INTERNAL = "internal"                  # unexpected error inside the world

@@ -245,6 +245,34 @@ class SimJob:
         self.env.arm_target = q[:7].copy()
         self.env.arm_vel_target = np.zeros(7)
 
+    def port(self, name: str) -> Any:
+        """The :class:`~pbd_bt.skill.base.Port` ``name`` of this job's skill (the registered skill of
+        the same name). A job reading a parameter its skill does not declare is a bug: KeyError."""
+        from pbd_bt.skill.registry import default_registry
+        ports = default_registry().get(self.skill).port_map()
+        if name not in ports:
+            raise KeyError(f"sim job {self.skill!r} reads {name!r}, which skill {self.skill!r} does not declare "
+                           f"(ports: {', '.join(ports)})")
+        return ports[name]
+
+    def param(self, name: str) -> Any:
+        """Parameter ``name``: the value the tree gave, else the default the skill's port declares;
+        numbers clamped to the port's ``minimum``/``maximum`` (the port is the only source of
+        defaults and limits; a skill validates tree values against the same range)."""
+        port = self.port(name)
+        value = self.params.get(name)
+        if value is None:
+            if not port.has_default:
+                raise JobFailed(FailureReason.PRECONDITION, f"{self.skill}: parameter {name!r} is missing")
+            value = port.default
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = float(value) if port.type is float else value
+            if port.minimum is not None:
+                value = max(value, port.minimum)
+            if port.maximum is not None:
+                value = min(value, port.maximum)
+        return value
+
     def object_param(self, key: str = "object", required: bool = True) -> str | None:
         name = self.params.get(key)
         if name is None:

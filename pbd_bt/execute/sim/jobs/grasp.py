@@ -20,10 +20,6 @@ from pbd_bt.execute.sim.jobs.base import (DEBUG, RETREAT, JobFailed, SimJob, fra
                                           offset_pose, tcp_line, tcp_line_slerp, tilt_of)
 from pbd_bt.execute.sim.jobs.registry import register_sim_job
 
-PRE_GRASP = 0.08  # m, stand-off before the final approach
-LIFT = 0.10  # m, lift after grasping
-
-
 @dataclass
 class GraspCandidate:
     kind: str
@@ -203,8 +199,8 @@ class GraspJob(SimJob):
         yield from self._clear_hand(name)
         pose = obj.pose()
         cands = grasp_candidates(geom, pose, np.asarray(self.env.base_pose.p[:2]))
-        stand_off = float(np.clip(float(self.params.get("approach_height", PRE_GRASP)), 0.03, 0.25))
-        lift_h = float(np.clip(float(self.params.get("lift_height", LIFT)), 0.02, 0.30))
+        stand_off = float(self.param("approach_height"))  # m, stand-off before the final approach
+        lift_h = float(self.param("lift_height"))  # m, lift after closing
         q0 = self.arm_q()
         chosen = None
         n_ik = 0

@@ -128,7 +128,7 @@ class PlaceJob(SimJob):
             raise JobFailed(FailureReason.PRECONDITION, f"place {name}: not holding it (holding {w.held})")
         self.phase = "plan"
         xy, z_surface = self._spot(name)
-        above = float(np.clip(float(self.params.get("approach_height", 0.08)), 0.03, 0.25))
+        above = float(self.param("approach_height"))  # m above the spot before lowering
         w.sync_planner()
         obj = self.env.objects[name]
         g_in_tcp = w.grasp_in_tcp

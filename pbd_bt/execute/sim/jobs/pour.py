@@ -11,7 +11,7 @@ from pbd_bt.execute.world import FailureReason, JobResult
 from pbd_bt.execute.sim.geometry import quat_to_mat
 from pbd_bt.execute.sim.jobs.base import DEBUG, JobFailed, SimJob, gripper_points, yaw_of
 from pbd_bt.execute.sim.jobs.registry import register_sim_job
-from pbd_bt.execute.sim.pouring import POUR_MARGIN, count_inside, drain_tilt, pour_poses
+from pbd_bt.execute.sim.pouring import count_inside, drain_tilt, pour_poses
 
 #: Most seconds a pour holds its tilt past ``duration`` while particles still leave the source.
 POUR_EXTRA_S = 4.0
@@ -21,9 +21,9 @@ MAX_POUR_TILT = math.radians(165.0)
 
 @register_sim_job("pour")
 class PourJob(SimJob):
-    """Pour the held ``object``'s particles into ``target`` (params: object, target, tilt_angle
-    (deg, default 110), duration (s held at full tilt, default 1.5), pour_height (m, the lip's
-    height above the target's rim, default and minimum 0.03), hand, threshold).
+    """Pour the held ``object``'s particles into ``target`` (the ``pour`` skill's ports: object,
+    target, tilt_angle (deg), duration (s held at full tilt), pour_height (m, the lip's height
+    above the target's rim), hand; defaults and ranges are the ports').
 
     Phases: plan (a side of the target and a lip direction with IK along the whole tilt), move
     (to upright above the target), tilt (about the lip, the lip coming down as the tilt grows,
@@ -32,7 +32,7 @@ class PourJob(SimJob):
     on while particles still leave the source, up to :data:`POUR_EXTRA_S`), untilt, settle.
     A necked source (a bottle) is tilted at least as far as it takes to empty it
     (:func:`pbd_bt.execute.sim.pouring.drain_tilt`, 7 deg more by preference) whatever ``tilt_angle``
-    asks. Success: at least ``threshold`` (default the world's, 0.6) of the particles that were
+    asks. Success: at least the world's ``pour_threshold`` (default 0.6) of the particles that were
     in the source end inside the target; else SPILLED.
     """
 
@@ -56,7 +56,7 @@ class PourJob(SimJob):
             raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is not a container")
         if do.geometry.interior is None:
             raise JobFailed(FailureReason.PRECONDITION, f"pour: {dst} cannot receive (not a container)")
-        tilt = math.radians(float(self.params.get("tilt_angle", 110.0)))
+        tilt = math.radians(float(self.param("tilt_angle")))
         # A narrow-necked container (a bottle) only empties past its shoulder's slope.
         # PhysX averages the two materials' friction coefficients.
         mu = 0.5 * (so.spec.friction + so.spec.contents.friction) if so.spec.contents is not None else 0.0
@@ -64,11 +64,10 @@ class PourJob(SimJob):
         tilt_min = min(drain_tilt(so.geometry, mu), MAX_POUR_TILT)
         tilt_pref = min(tilt_min + math.radians(7), MAX_POUR_TILT) if tilt_min > 0 else 0.0
         tilt = float(np.clip(max(tilt, tilt_pref), math.radians(20), max(math.radians(150), tilt_pref)))
-        hold = float(self.params.get("duration", 1.5))
-        hold = float(np.clip(hold, 0.0, 20.0))
-        threshold = float(self.params.get("threshold", w.pour_threshold))
-        # pour_height: the lip's height above the target's rim (m), at least POUR_MARGIN.
-        lip_h = float(np.clip(float(self.params.get("pour_height", POUR_MARGIN)), POUR_MARGIN, 0.20))
+        hold = float(self.param("duration"))
+        threshold = w.pour_threshold
+        # pour_height: the lip's height above the target's rim (m).
+        lip_h = float(self.param("pour_height"))
         pts = env.particle_positions(src)
         in_src = count_inside(pts, so.geometry, so.pose())
         n0 = int(in_src.sum())

@@ -1,0 +1,204 @@
+"""Issue 10, recogniser side: open-vocabulary names (ontology synonyms + WordNet 3.0), holds that
+start or end mid-action, pour without orientation (motion capture), the Something-Else importer,
+pushes that are neither picks nor places, and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import require_shared
+from pbd_bt.errors import InputError
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+# -- names -------------------------------------------------------------------------------------
+
+def test_wordnet_is_installed_and_read_directly():
+    from pbd_bt.knowledge.wordnet import WordNet
+    wn = WordNet()
+    assert wn.available, "apt-get install wordnet-base (scripts/setup.sh does)"
+    cup = wn.senses("cup")
+    assert len(cup) == 8 and "cup" in wn.synset(cup[0]).words
+    ancestors = {wn.synset(o).words[0] for o in wn.hypernym_paths(cup[0])}
+    assert {"container", "artifact", "entity"} <= ancestors
+    assert wn.senses("no_such_noun_xyz") == () and wn.senses("") == ()
+    assert wn.base_forms("keys") == ["key"]
+
+
+@pytest.mark.parametrize("name, cls, via", [
+    ("stapler", "HandledObject", "wordnet"),
+    ("pen", "HandledObject", "wordnet"),
+    ("lighter", "HandledObject", "wordnet"),       # the device (lighter.n.02), not the substance
+    ("wrist watch", "HandledObject", "wordnet"),
+    ("sun glasses", "HandledObject", "wordnet"),   # words joined: sunglasses
+    ("plastic cup", "Cup", "label"),                # skos:altLabel in kitchen.owl
+    ("bleach bottle", "Bottle", "label"),
+    ("chip bag", "Bag", "label"),
+    ("set square", "Tool", "wordnet"),             # set_square > try_square > square > hand_tool
+    ("screwdriver", "Screwdriver", "class"),
+    ("thermos", "Bottle", "wordnet"),              # thermos > vacuum flask > flask > bottle
+    ("jar", "HandledContainer", "label"),
+    ("wallet", "HandledContainer", "wordnet"),     # a container of unknown kind: may pour
+    ("keys", "HandledObject", "wordnet"),          # plural
+    ("object_3", "HandledObject", "label"),        # a discovered object
+    ("frobnicator", "HandledObject", "generic"),   # nowhere: generic, never dropped
+    ("chair", None, "not_handled"),                # furniture: recorded, not a handled object
+    ("person", None, "not_handled"),
+])
+def test_free_text_names_map_to_the_nearest_class(ontology, name, cls, via):
+    m = ontology.map_name(name)
+    assert (m.cls, m.via) == (cls, via), m.describe()
+    assert 0 < m.confidence <= 1
+    if via == "wordnet":
+        assert m.path[-1] == cls and m.confidence < 1 and len(m.path) >= 2
+
+
+def test_generic_object_is_pick_and_place_only(ontology):
+    assert ontology.g_l("HandledObject") == {"pick", "place"} and ontology.g_m("HandledObject")
+    assert "pour" in ontology.g_l("HandledContainer") and "accept_pouring" not in ontology.g_l("HandledContainer")
+
+
+@pytest.mark.parametrize("name", ["ペン", "Bürste", "!!!", "\x00\x07zq\tqx", "a" * 5000, "", "  ", "obj_%s_x"])
+def test_names_in_any_script_or_with_odd_characters_never_crash(ontology, name):
+    m = ontology.map_name(name)
+    assert m.cls == "HandledObject" and m.confidence <= 1
+    json.dumps(m.to_json())
+
+
+# -- mid-action ----------------------------------------------------------------------------------
+
+def _cut(demo, a, b):
+    sel = slice(a, b)
+    from pbd_bt.observe.demonstration import HandTrack, ObjectTrack
+    hands = {k: HandTrack(k, h.position[sel], None if h.box is None else h.box[sel]) for k, h in demo.hands.items()}
+    objs = {k: ObjectTrack(k, o.label, o.box[sel], None if o.score is None else o.score[sel])
+            for k, o in demo.objects.items()}
+    return demo.with_(frames=np.arange(b - a), hands=hands, objects=objs)
+
+
+def test_clip_starting_with_the_object_in_hand_gives_its_place_not_a_pick(ontology):
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
+    demo, gt = make_demo(Script(pour=False, distractor_label=None))
+    pick = next(a for a in gt if a.action == "pick")
+    cut = _cut(demo, pick.end_frame + 10, demo.n_frames)
+    acts = recognise(cut, ontology).sequence.actions
+    assert [a.action for a in acts] == ["place"], [a.action for a in acts]
+    assert "held_from_start" in acts[0].constraints and acts[0].confidence < 0.9
+
+
+def test_clip_ending_while_holding_still_reports_the_pick_and_pour(ontology):
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
+    demo, gt = make_demo(Script(distractor_label=None))
+    pour = next(a for a in gt if a.action == "pour")
+    cut = _cut(demo, 0, pour.end_frame + 3)
+    acts = recognise(cut, ontology).sequence.actions
+    kinds = [a.action for a in acts]
+    assert "pick" in kinds and "pour" in kinds and "place" not in kinds, kinds
+    assert "ends_holding" in next(a for a in acts if a.action == "pick").constraints
+
+
+# -- pour without orientation (motion capture) ---------------------------------------------------
+
+def test_pour_without_orientation_on_a_motion_capture_take(ontology):
+    take = require_shared(REPO.parent / "shared" / "data" / "kit_bimacs_optitrack" / "subject_0"
+                          / "task_1_k_cooking" / "take_0")
+    from pbd_bt.observe.load import load_input
+    from pbd_bt.recognise.params import PAPER_BASELINE
+    from pbd_bt.recognise.recogniser import recognise
+    demo = load_input(take, "kit-bimacs")
+    rec = recognise(demo, ontology)
+    assert not rec.frame_data.has_orientation("bottle_1")  # fixed boxes: no tilt to see
+    pours = [a for a in rec.sequence.actions if a.action == "pour"]
+    assert len(pours) == 1 and pours[0].object == "bottle_1" and pours[0].target == "bowl_3"
+    assert "C10d" in pours[0].constraints
+    # truth: the left hand pours frames 423-551
+    assert pours[0].hand == "left" and pours[0].start_frame < 551 and pours[0].end_frame > 423
+    assert not [a for a in recognise(demo, ontology, PAPER_BASELINE).sequence.actions if a.action == "pour"]
+
+
+# -- Something-Else --------------------------------------------------------------------------------
+
+def _se() -> Path:
+    return require_shared(REPO.parent / "shared" / "data" / "something_else" / "something_else_annots.json")
+
+
+def test_something_else_import_keeps_instance_ids_and_free_text_names(ontology):
+    from pbd_bt.observe.something_else import load_something_else
+    d = load_something_else(_se(), "19", ontology=ontology)
+    assert d.fps == 12.0 and d.dim == 2 and set(d.objects) == {"obj0", "obj1"}
+    assert d.objects["obj0"].label == "lighter" and d.objects["obj1"].label == "sun glasses"
+    assert d.meta["name_mappings"]["obj0"]["class"] == "HandledObject"
+    assert list(d.hands) == ["right"] and d.meta["hand_sides"].startswith("not annotated")
+
+
+def test_something_else_put_clip_held_from_start_and_push_clip(ontology):
+    from pbd_bt.observe.something_else import load_something_else
+    from pbd_bt.recognise.recogniser import recognise
+    put = recognise(load_something_else(_se(), "7504"), ontology).sequence.actions   # 112: put onto
+    assert [(a.action, a.object) for a in put] == [("place", "obj0")]
+    push = recognise(load_something_else(_se(), "8844"), ontology)                   # 94: push
+    assert not [a for a in push.sequence.actions if a.object == "obj0"]
+    assert any("not lifted" in r["why"] for r in push.rejected)
+
+
+def _write(tmp_path, data) -> Path:
+    p = tmp_path / "annots.json"
+    p.write_text(json.dumps(data))
+    return p
+
+
+def _frame(k, labels):
+    return {"name": f"v/{k + 1:04d}.jpg", "labels": labels}
+
+
+def _lab(box, cat, gt):
+    return {"box2d": dict(zip(("x1", "y1", "x2", "y2"), box)), "category": cat, "gt_annotation": gt}
+
+
+def test_something_else_bad_input(tmp_path):
+    from pbd_bt.observe.something_else import load_something_else
+    p = _write(tmp_path, {"v": [_frame(0, [_lab([0, 0, 10, 10], "cup", "object 0")])]})
+    with pytest.raises(InputError, match="video id '9' is not in the file"):
+        load_something_else(p, "9")
+    for bad in ([float("nan"), 0, 1, 1], ["a", 0, 1, 1]):
+        q = tmp_path / "bad.json"
+        q.write_text(json.dumps({"v": [_frame(0, [_lab(bad, "cup", "object 0")])]}).replace("NaN", "1e999"))
+        with pytest.raises(InputError):
+            load_something_else(q, "v")
+    q = _write(tmp_path, {"v": [_frame(0, [_lab([0, 0, 1, 1], "cup", "something odd")])]})
+    with pytest.raises(InputError, match="neither a hand nor an object"):
+        load_something_else(q, "v")
+
+
+def test_something_else_boxes_outside_and_no_hand_give_an_honest_empty_result(tmp_path, ontology):
+    from pbd_bt.observe.something_else import load_something_else
+    from pbd_bt.recognise.recogniser import recognise
+    frames = [_frame(k, [_lab([100 + 5 * k, 100, 60 + 5 * k, 150], "ペン", "object 0"),   # corners swapped
+                         _lab([-50, -50, -10, -10], "stapler", "object 1")])            # wholly outside
+              for k in range(40)]
+    d = load_something_else(_write(tmp_path, {"v": frames}), "v", image_size=(320, 240))
+    assert d.meta["boxes_outside_image"] == 40 and "obj1" not in d.objects and not d.hands
+    assert d.objects["obj0"].box[0].tolist() == [60, 100, 100, 150]
+    rec = recognise(d, ontology)
+    assert rec.sequence.actions == ()
+
+
+def test_cli_recognise_something_else(tmp_path):
+    out = tmp_path / "a.json"
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "recognise", str(_se()), "--format", "something-else",
+                        "--video", "7504", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    data = json.loads(out.read_text())
+    assert [a["action"] for a in data["actions"]] == ["place"]
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "recognise", str(_se()), "--video", "nope",
+                        "-o", str(tmp_path / "b.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "not in the file" in r.stderr and not (tmp_path / "b.json").exists()
