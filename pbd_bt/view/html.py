@@ -76,7 +76,7 @@ def _tree_spec(report: Mapping[str, Any], tree: str | Path | None) -> Any:
     path = tree or report.get("source")
     if not path or not Path(path).is_file():
         return None
-    from pbd_bt.tree.spec import load_any
+    from pbd_bt.tree import load_any
 
     return load_any(path)
 
@@ -86,7 +86,7 @@ def provenance_of(spec: Any) -> dict[str, dict[str, Any]]:
     came from a demonstration."""
     if spec is None:
         return {}
-    from pbd_bt.tree.spec import definitions, iter_nodes
+    from pbd_bt.tree import definitions, iter_nodes
 
     out: dict[str, dict[str, Any]] = {}
     for _path, root in definitions(spec):
@@ -298,9 +298,24 @@ document.getElementById('play').addEventListener('click', () => {
   let t = +slider.value >= END ? 0 : +slider.value; const step = END / 200;
   timer = setInterval(() => { t += step; paint(t); if (t >= END){ clearInterval(timer); timer = null; } }, 50);
 });
-if (video) video.addEventListener('timeupdate', () => paint(video.currentTime));
 const m = /t=([0-9.]+|end)/.exec(location.hash);
-paint(m ? (m[1] === 'end' ? END : parseFloat(m[1])) : END);
+const t0 = m ? (m[1] === 'end' ? END : parseFloat(m[1])) : END;
+const embedded = document.getElementById('pbd-video');
+if (video && embedded){
+  const bin = atob(embedded.textContent.trim()), bytes = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+  video.src = URL.createObjectURL(new Blob([bytes], {type: 'video/mp4'}));
+}
+if (video){
+  // the video drives the page: every position it reaches repaints the tree at that sim time
+  const follow = () => { paint(video.currentTime); document.body.dataset.videoTime = video.currentTime.toFixed(3); };
+  video.addEventListener('timeupdate', follow);
+  video.addEventListener('seeked', follow);
+  video.addEventListener('loadedmetadata', () => {
+    document.body.dataset.videoDuration = video.duration.toFixed(3);
+    video.currentTime = Math.min(t0, video.duration); });
+}
+paint(t0);
 })();
 """
 
@@ -346,7 +361,13 @@ def render_html(report: Mapping[str, Any], *, out: str | Path = "run.html", tree
             f'<input id="time" type="range" min="0" max="{end:.6f}" step="{max(end / 1000, 1e-3):.6f}" value="{end:.6f}">'
             '<span id="clock"></span></div>',
             '<div class="row"><div id="tree">' + _tree_svg(report) + "</div>"]
-    if vsrc:
+    embedded = ""
+    if vsrc and vsrc.startswith("data:"):
+        # Chromium cannot seek in a data: URL; the page turns the bytes into a Blob URL instead
+        embedded = ('<script type="application/octet-stream" id="pbd-video">' + vsrc.split(",", 1)[1] +
+                    "</script>")
+        vsrc = ""
+    if vsrc is not None:
         body.append(f'<div><video id="video" src="{html.escape(vsrc)}" controls muted preload="auto"></video>'
                     '<div class="meta">video time = simulated time</div></div>')
     body.append("</div><h2>Node statuses over simulated time</h2>" + _gantt_svg(tl, segs, end))
@@ -367,7 +388,7 @@ def render_html(report: Mapping[str, Any], *, out: str | Path = "run.html", tree
     payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
     return ("<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>" + html.escape(title) +
             "</title><style>" + _CSS + "</style></head><body>" + "".join(body) +
-            '<script type="application/json" id="pbd-data">' + payload + "</script><script>" + _JS +
+            '<script type="application/json" id="pbd-data">' + payload + "</script>" + embedded + "<script>" + _JS +
             "</script></body></html>")
 
 
