@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -309,58 +309,19 @@ class SimEnv:
         del base
 
     def _add_part(self, builder, part: Part, material, density: float, colour) -> None:
-        sapien = _sapien()
-        pose = sapien.Pose(list(part.pose.p), list(part.pose.q))
-        if part.kind == "box":
-            builder.add_box_collision(pose=pose, half_size=list(part.half_size), material=material, density=density)
-            if self.render:
-                builder.add_box_visual(pose=pose, half_size=list(part.half_size), material=colour)
-        elif part.kind in ("cylinder", "capsule"):
-            # SAPIEN's cylinders and capsules lie along their local x; ours along z.
-            q = quat_mul(part.pose.q, quat_from_axis_angle([0, 1, 0], -math.pi / 2))
-            pose = sapien.Pose(list(part.pose.p), list(q))
-            if part.kind == "cylinder":
-                builder.add_cylinder_collision(pose=pose, radius=part.radius, half_length=part.half_height,
-                                               material=material, density=density)
-                if self.render:
-                    builder.add_cylinder_visual(pose=pose, radius=part.radius, half_length=part.half_height,
-                                                material=colour)
-            else:
-                builder.add_capsule_collision(pose=pose, radius=part.radius, half_length=part.half_height,
-                                              material=material, density=density)
-                if self.render:
-                    builder.add_capsule_visual(pose=pose, radius=part.radius, half_length=part.half_height,
-                                               material=colour)
-        elif part.kind == "sphere":
-            builder.add_sphere_collision(pose=pose, radius=part.radius, material=material, density=density)
-            if self.render:
-                builder.add_sphere_visual(pose=pose, radius=part.radius, material=colour)
-        else:  # pragma: no cover
-            raise ValueError(part.kind)
+        add_part(builder, part, material, density, colour, visual=self.render)
 
     def _build_object(self, o: ObjectSpec, pose: ObjectPose, rng: np.random.Generator) -> SimObject:
         sapien = _sapien()
-        geom = o.geometry
-        vol = sum(_part_volume(p) for p in geom.parts)
-        density = o.mass / max(vol, 1e-9)
         b = self.scene.create_actor_builder()
-        mat = self._material(o.friction)
-        colour = list(o.colour)
-        for part in geom.parts:
-            c = colour
-            if o.shape == "plant" and part.kind == "sphere":
-                c = [0.15, 0.55, 0.15]
-            elif o.shape == "plant" and part.kind == "cylinder" and part.radius < 0.01:
-                c = [0.2, 0.45, 0.15]
-            self._add_part(b, part, mat, density, c)
+        add_object_parts(b, o, self._material(o.friction), visual=self.render)
         b.set_name(o.name)
         # ~2 mm above the table so nothing starts in penetration.
         world = Pose.from_pq([pose.x, pose.y, 0.002], yaw_quat(pose.yaw))
         b.set_initial_pose(sapien.Pose(list(world.p), list(world.q)))
         entity = b.build(name=o.name)
         body = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
-        body.set_solver_position_iterations(8)
-        body.set_solver_velocity_iterations(1)
+        tune_object_body(body)
         sim = SimObject(o, entity, body)
         if o.contents is not None:
             sim.particles = self._fill(o, world, rng)
@@ -371,29 +332,16 @@ class SimEnv:
         sapien = _sapien()
         c = o.contents
         assert c is not None
-        r = c.radius
-        pts = particle_layout(o, rng)
-        world_pts = world.apply(pts)
+        world_pts = world.apply(particle_layout(o, rng))
         mat = self._material(c.friction, 0.0)
-        colour = {"water": [0.2, 0.45, 0.95], "milk": [0.95, 0.95, 0.92], "sauce": [0.8, 0.15, 0.1], "spaghetti": [0.95, 0.85, 0.45],
-                  "cereals": [0.85, 0.6, 0.25], "sand": [0.8, 0.7, 0.5]}[c.kind]
-        density = c.mass / (4.0 / 3.0 * math.pi * r ** 3)
         out = []
         for i, p in enumerate(world_pts):
             b = self.scene.create_actor_builder()
-            b.add_sphere_collision(radius=r, material=mat, density=density)
-            if self.render:
-                b.add_sphere_visual(radius=r, material=colour)
+            add_particle_shape(b, c, mat, visual=self.render)
             b.set_initial_pose(sapien.Pose(list(p)))
             e = b.build(name=f"{o.name}__particle{i}")
             body = e.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
-            body.set_solver_position_iterations(4)
-            body.set_solver_velocity_iterations(1)
-            # Damping stands in for viscosity: PhysX spheres otherwise roll without loss and
-            # climb straight out of a shallow bowl.
-            body.set_linear_damping(0.2)
-            body.set_angular_damping(3.0)
-            body.set_max_depenetration_velocity(0.5)
+            tune_particle_body(body)
             out.append(body)
         return out
 
@@ -578,7 +526,17 @@ def particle_layout(o: ObjectSpec, rng: np.random.Generator) -> np.ndarray:
     return pts
 
 
-def _part_volume(p: Part) -> float:
+# ------------------------------------------------------------------------------------------------
+# The part builder: SimEnv and the ManiSkill task (pbd_bt.execute.sim.maniskill_env) build every
+# object and particle through these functions, so both simulate the same bodies.
+
+#: particle colours by contents kind (RGB 0..1)
+PARTICLE_COLOURS = {"water": [0.2, 0.45, 0.95], "milk": [0.95, 0.95, 0.92], "sauce": [0.8, 0.15, 0.1],
+                    "spaghetti": [0.95, 0.85, 0.45], "cereals": [0.85, 0.6, 0.25], "sand": [0.8, 0.7, 0.5]}
+
+
+def part_volume(p: Part) -> float:
+    """Volume of one primitive part (m³)."""
     if p.kind == "box":
         return 8.0 * p.half_size[0] * p.half_size[1] * p.half_size[2]
     if p.kind == "cylinder":
@@ -586,3 +544,83 @@ def _part_volume(p: Part) -> float:
     if p.kind == "capsule":
         return math.pi * p.radius ** 2 * 2 * p.half_height + 4.0 / 3.0 * math.pi * p.radius ** 3
     return 4.0 / 3.0 * math.pi * p.radius ** 3
+
+
+def object_density(o: ObjectSpec) -> float:
+    """Uniform density (kg/m³) that gives the object its mass over all its parts."""
+    return o.mass / max(sum(part_volume(p) for p in o.geometry.parts), 1e-9)
+
+
+def part_colour(o: ObjectSpec, part: Part) -> list[float]:
+    """A part's colour (RGB): the object's, but a plant's leaves and thin stems are green."""
+    if o.shape == "plant" and part.kind == "sphere":
+        return [0.15, 0.55, 0.15]
+    if o.shape == "plant" and part.kind == "cylinder" and part.radius < 0.01:
+        return [0.2, 0.45, 0.15]
+    return list(o.colour)
+
+
+def add_part(builder, part: Part, material, density: float, colour, *, visual: bool = True) -> None:
+    """Add one primitive part to a SAPIEN actor builder (``sapien.ActorBuilder`` or ManiSkill's
+    subclass): its collision shape and, with ``visual``, its visual shape in ``colour``."""
+    sapien = _sapien()
+    pose = sapien.Pose(list(part.pose.p), list(part.pose.q))
+    colour = list(colour)
+    if part.kind == "box":
+        builder.add_box_collision(pose=pose, half_size=list(part.half_size), material=material, density=density)
+        if visual:
+            builder.add_box_visual(pose=pose, half_size=list(part.half_size), material=colour)
+    elif part.kind in ("cylinder", "capsule"):
+        # SAPIEN's cylinders and capsules lie along their local x; ours along z.
+        q = quat_mul(part.pose.q, quat_from_axis_angle([0, 1, 0], -math.pi / 2))
+        pose = sapien.Pose(list(part.pose.p), list(q))
+        if part.kind == "cylinder":
+            builder.add_cylinder_collision(pose=pose, radius=part.radius, half_length=part.half_height,
+                                           material=material, density=density)
+            if visual:
+                builder.add_cylinder_visual(pose=pose, radius=part.radius, half_length=part.half_height,
+                                            material=colour)
+        else:
+            builder.add_capsule_collision(pose=pose, radius=part.radius, half_length=part.half_height,
+                                          material=material, density=density)
+            if visual:
+                builder.add_capsule_visual(pose=pose, radius=part.radius, half_length=part.half_height,
+                                           material=colour)
+    elif part.kind == "sphere":
+        builder.add_sphere_collision(pose=pose, radius=part.radius, material=material, density=density)
+        if visual:
+            builder.add_sphere_visual(pose=pose, radius=part.radius, material=colour)
+    else:  # pragma: no cover - the scene loader admits only these kinds
+        raise ValueError(part.kind)
+
+
+def add_object_parts(builder, o: ObjectSpec, material, *, visual: bool = True) -> None:
+    """Add every part of object ``o`` (uniform density from its mass, its colours)."""
+    density = object_density(o)
+    for part in o.geometry.parts:
+        add_part(builder, part, material, density, part_colour(o, part), visual=visual)
+
+
+def add_particle_shape(builder, contents: Any, material, *, visual: bool = True) -> None:
+    """One particle of a container's ``contents``: a sphere of its radius and mass."""
+    r = contents.radius
+    builder.add_sphere_collision(radius=r, material=material,
+                                 density=contents.mass / (4.0 / 3.0 * math.pi * r ** 3))
+    if visual:
+        builder.add_sphere_visual(radius=r, material=PARTICLE_COLOURS.get(contents.kind, [0.5, 0.5, 0.9]))
+
+
+def tune_object_body(body) -> None:
+    """Solver iterations of an object's rigid body (``PhysxRigidDynamicComponent``)."""
+    body.set_solver_position_iterations(8)
+    body.set_solver_velocity_iterations(1)
+
+
+def tune_particle_body(body) -> None:
+    """A particle's rigid body: few solver iterations; damping stands in for viscosity (PhysX
+    spheres otherwise roll without loss and climb straight out of a shallow bowl)."""
+    body.set_solver_position_iterations(4)
+    body.set_solver_velocity_iterations(1)
+    body.set_linear_damping(0.2)
+    body.set_angular_damping(3.0)
+    body.set_max_depenetration_velocity(0.5)
