@@ -84,18 +84,20 @@ def test_a_hand_touching_an_object_without_lifting_it_is_no_pick_and_no_place(ki
     assert candidates >= (0 if kind == "rest" else 2)
 
 
-def test_a_place_needs_a_pick_in_the_same_hold(ontology):
-    # the clip starts while the object is being lifted: the hold has no visible pick, so its end
-    # is no place either (before: a place without a pick)
+def test_a_clip_starting_mid_lift_gives_the_place_but_no_pick(ontology):
+    # the clip starts while the object is being lifted: a hold from frame 0 (issue 10): its pick
+    # is not invented, its place - the object lowered onto the table - is recognised and says
+    # that the grasp was not seen (held_from_start, lower confidence)
     demo, gt = make_demo(Script(pour=False, speed=2.0))
     cut = gt[0].end_frame - 3
     clipped = demo.with_(frames=demo.frames[cut:] - cut,
                          hands={k: h.__class__(k, h.position[cut:]) for k, h in demo.hands.items()},
                          objects={k: o.__class__(k, o.label, o.box[cut:]) for k, o in demo.objects.items()})
     rec = recognise(clipped, ontology)
-    assert len(rec.episodes) == 1 and not rec.episodes[0].starts_at_rest
-    assert rec.sequence.actions == ()
-    assert any(r["action"] == "place" and r["why"].startswith("no pick in this hold") for r in rec.rejected)
+    assert len(rec.episodes) == 1 and not rec.episodes[0].starts_at_rest and rec.episodes[0].held_from_start
+    assert [a.action for a in rec.sequence.actions] == ["place"]
+    place = rec.sequence.actions[0]
+    assert "held_from_start" in place.constraints and place.confidence < 0.9
     # the whole clip: pick and place
     assert [a.action for a in recognise(demo, ontology).sequence.actions] == ["pick", "place"]
 

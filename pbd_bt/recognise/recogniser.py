@@ -271,6 +271,36 @@ def _in_hand_when_first_seen(fd: FrameData, ep: Episode) -> bool:
     return bool(near.any())
 
 
+def _enters_view(fd: FrameData, obj: str) -> bool:
+    """2D: the object is first seen after the clip's first frame or touching the image's border
+    (it comes into view). The image's extent is ``image_size`` where known, else the furthest box
+    corner of the clip (boxes that reach the frame's edge)."""
+    if fd.demo.dim != 2:
+        return False
+    box = fd.demo.objects[obj].box
+    seen = np.nonzero(np.isfinite(box).all(axis=1))[0]
+    if not len(seen):
+        return False
+    if seen[0] > fd.th_n:
+        return True
+    edge = 1.0
+    if fd.demo.image_size:
+        W, H = (float(x) for x in fd.demo.image_size)
+    else:
+        # the far edges are where boxes stop on several frames (a frame's edge cuts them all
+        # at one coordinate); one box's own extent is not an edge
+        allb = [o.box for o in fd.demo.objects.values()] + [h.box for h in fd.demo.hands.values() if h.box is not None]
+        stack = np.concatenate(allb)
+        stack = stack[np.isfinite(stack).all(axis=1)]
+        W, H = float(stack[:, 2].max()), float(stack[:, 3].max())
+        if np.count_nonzero(stack[:, 2] >= W - edge) < 3:
+            W = np.inf
+        if np.count_nonzero(stack[:, 3] >= H - edge) < 3:
+            H = np.inf
+    b = box[seen[0]]
+    return bool(b[0] <= edge or b[1] <= edge or b[2] >= W - edge or b[3] >= H - edge)
+
+
 def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -> list[Episode]:
     """All hold episodes, one object per hand at a time.
 
@@ -321,18 +351,23 @@ def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -
     cands = _merge_split(fd, cands)
     carried = []
     for ep in cands:
+        import dataclasses
         rise, need = lift_height(fd, ep.obj, ep.start, ep.end), fd.rise_for(ep.obj)
+        first_held = _in_hand_when_first_seen(fd, ep)
+        # a hold seen from its middle: the object is in the hand when first seen, and either
+        # enters the view with the hand (it was carried in) or is lowered onto a support; an
+        # object resting in full view under a hand at the first frame (a push under way) is not
+        held_start = first_held and (_enters_view(fd, ep.obj)
+                                     or lower_height(fd, ep.obj, ep.start, ep.end) >= need)
         if rise >= need:
-            carried.append(ep)
+            # lifted: a visible rest before it is a pick; without one, a hold from the start
+            carried.append(dataclasses.replace(ep, held_from_start=True)
+                           if held_start and not ep.starts_at_rest else ep)
             continue
-        if _in_hand_when_first_seen(fd, ep):
-            drop = lower_height(fd, ep.obj, ep.start, ep.end)
-            if drop >= need:
-                # already held at the first frame and then lowered onto a support: a hold from
-                # the start, its place visible, its pick not (it is not invented)
-                import dataclasses
-                carried.append(dataclasses.replace(ep, starts_at_rest=False, held_from_start=True))
-                continue
+        if held_start:
+            # its place is visible, its pick is not (and is not invented)
+            carried.append(dataclasses.replace(ep, starts_at_rest=False, held_from_start=True))
+            continue
         if rejected is not None:
             rejected.append({"action": "hold", "hand": ep.hand, "object": ep.obj, "frames": [ep.start, ep.end],
                              "why": f"not lifted: its underside rose by {rise:.3g} (< {need:.3g}) above where it "
