@@ -101,6 +101,10 @@ class ExecutionReport:
     substitutions: dict[str, Any] = field(default_factory=dict)
     #: per-tick node statuses with simulated time (:mod:`pbd_bt.execute.timeline`), for the viewer
     timeline: dict[str, Any] = field(default_factory=dict)
+    #: the robot that ran the tree (a registered name, :mod:`pbd_bt.execute.sim.robots`)
+    robot: str = "panda"
+    #: a mobile robot's stand-offs: where it drove before which job, and for how long (s)
+    base_stands: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def succeeded(self) -> bool:
@@ -198,7 +202,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
                     max_sim_time: float | None = None, source: str | None = None,
                     world_kwargs: Mapping[str, Any] | None = None,
                     remove: Iterable[str] = (), inject: str | None = None,
-                    reground: bool = True) -> ExecutionReport:
+                    reground: bool = True, robot: str | None = None) -> ExecutionReport:
     """Execute ``tree`` in the scene ``scene_path`` with ``seed``; return an :class:`ExecutionReport`.
 
     ``tree``: a ``py_trees`` root behaviour or ``BehaviourTree``; a callback ``f(world)``
@@ -210,6 +214,8 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     ``inject``: one fault per run (:mod:`pbd_bt.execute.sim.faults`: slip, push, drop). ``reground``: a
     tree spec or file naming objects the scene lacks is re-grounded in the scene first
     (:func:`pbd_bt.tree.reground.reground_tree`; the report's ``substitutions`` lists what stood in).
+    ``robot``: a registered robot's name (:mod:`pbd_bt.execute.sim.robots`; default: the one the
+    scene mounts); the report names it.
     """
     import py_trees
 
@@ -237,6 +243,8 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     kwargs = dict(world_kwargs or {})
     kwargs.setdefault("job_budget_s", float(time_budget_per_leaf))
     kwargs.setdefault("job_wall_budget_s", max(120.0, 2.0 * float(time_budget_per_leaf)))
+    if robot is not None:
+        kwargs["robot"] = robot
     world = SimWorld(scene_path, seed, video=video, remove=remove, **kwargs)
     fault_log = None
     if inject:
@@ -306,6 +314,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
         duration_ratio=round(ratio, 6) if ratio is not None else None, limits=world.limits.to_dict(),
         world_state=dict(world.state(), **({"fault": fault_log.to_json()} if fault_log else {})),
         source=source, video=str(video) if video else None, substitutions=substitutions,
+        robot=world.robot.name, base_stands=list(world.stand.log) if world.stand is not None else [],
         timeline=recorder.to_json())
 
 
@@ -344,6 +353,7 @@ class Evaluation:
     successes: int
     runs: list[dict[str, Any]]
     remove: list[str] = field(default_factory=list)
+    robot: str = "panda"
 
     @property
     def n(self) -> int:
@@ -362,6 +372,7 @@ class Evaluation:
             if not r["success"]:
                 reasons[str(r.get("reason"))] = reasons.get(str(r.get("reason")), 0) + 1
         return _jsonable({"format": "pbd_bt.evaluation/1", "tree": self.tree, "scene": self.scene,
+                          "robot": self.robot,
                           "remove": self.remove, "n": self.n, "successes": self.successes,
                           "success_rate": self.success_rate, "wilson95": [lo, hi],
                           "failure_reasons": reasons,
@@ -372,7 +383,7 @@ class Evaluation:
     def summary(self) -> str:
         lo, hi = wilson_interval(self.successes, self.n)
         d = self.to_json()
-        return (f"{self.tree} in {Path(self.scene).name}: {self.successes}/{self.n} succeeded "
+        return (f"{self.tree} in {Path(self.scene).name} on {self.robot}: {self.successes}/{self.n} succeeded "
                 f"({self.success_rate:.0%}, 95% Wilson CI {lo:.0%}-{hi:.0%}); failures: "
                 f"{d['failure_reasons'] or 'none'}; median real-time factor "
                 f"{d['real_time_factor_median']:.1f}x; max executed/TOPP-RA "
@@ -393,9 +404,11 @@ def evaluate_seeds(tree: Any, scene_path: str | Path, seeds: Iterable[int], *, p
         bar = tqdm(seeds, unit="seed", desc="evaluate-sim")
         it = bar
     name = str(tree)
+    robot = kwargs.get("robot") or "panda"
     for s in it:
         rep = run_tree_in_sim(tree, scene_path, s, remove=remove, **kwargs)
         name = rep.tree
+        robot = rep.robot
         fail_leaf = next((l for l in rep.leaves if l.get("status") == "failure"), None)
         runs.append({"seed": s, "success": rep.success, "status": rep.status,
                      "failed_leaf": fail_leaf.get("path") if fail_leaf else None,
@@ -410,4 +423,4 @@ def evaluate_seeds(tree: Any, scene_path: str | Path, seeds: Iterable[int], *, p
             rep.write(Path(report_dir) / f"seed{s:04d}.report.json")
         if bar is not None:
             bar.set_postfix(success=f"{successes}/{len(runs)}")
-    return Evaluation(name, str(scene_path), seeds, successes, runs, list(remove))
+    return Evaluation(name, str(scene_path), seeds, successes, runs, list(remove), robot)
