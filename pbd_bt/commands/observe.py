@@ -75,6 +75,16 @@ def _observe_video(inp: Path, args):
         cfg = cfg.with_(class_filter="all")
     if args.allow_no_hands:
         cfg = cfg.with_(require_hands=False)
+    if args.discovery == "off":
+        cfg = cfg.with_(discover=False)
+    if args.discovery_sources or args.localizer:
+        from dataclasses import replace
+        from pbd_bt.errors import InputError
+        if args.localizer and not Path(args.localizer).is_file():
+            raise InputError("object localizer model not found", path=args.localizer,
+                             expected="mobile_object_localizer_v1_192.onnx")
+        cfg = cfg.with_(discovery=replace(cfg.discovery, **{k: v for k, v in (
+            ("sources", args.discovery_sources), ("localizer", args.localizer)) if v}))
     view = args.view or ("mirrored" if args.mirrored else None)
     if view:
         from dataclasses import replace
@@ -93,6 +103,18 @@ def cmd_models(args) -> int:
     p = models.fetch(args.name, dest_dir=args.dir, url=args.url, force=args.force)
     print(f"{args.name}: {p}")
     return 0
+
+
+def _sources(text: str) -> tuple[str, ...]:
+    import argparse
+
+    from pbd_bt.observe.discovery import SOURCES
+    out = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [x for x in out if x not in SOURCES]
+    if bad or not out:
+        raise argparse.ArgumentTypeError(f"unknown discovery source(s) {bad or text!r}; expected a comma-separated "
+                                         f"list of {', '.join(SOURCES)}")
+    return out
 
 
 def register(sub) -> None:
@@ -125,6 +147,12 @@ def register(sub) -> None:
     g.add_argument("--all-classes", action="store_true",
                    help="keep every detector class except person (default: classes the ontology knows)")
     g.add_argument("--allow-no-hands", action="store_true", help="accept a video where no hand is found")
+    g.add_argument("--discovery", choices=["on", "off"],
+                   help="class-agnostic discovery of the objects hands handle, whatever their class (default on)")
+    g.add_argument("--discovery-sources", type=_sources,
+                   help="comma-separated evidence for discovery: motion, proposals, detector (default all three)")
+    g.add_argument("--localizer", help="class-agnostic proposal model (mobile_object_localizer_v1_192.onnx; default: "
+                                       "the model cache, see `pbd-bt models fetch object_localizer`)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g = p.add_argument_group("OpenPose JSON")
     g.add_argument("--detections", help="COCO results JSON with the objects (image_id = frame index)")

@@ -93,6 +93,7 @@ class DiscoveryConfig:
     # -- every candidate ---------------------------------------------------------------------
     reach: float = 0.25              # box-to-hand-box gap (x hand size) for "touches the hand"
     max_hand_iou: float = 0.5        # a box this like the hand's own box is the hand
+    max_hand_inside: float = 0.85    # a box holding this much of the hand's box is the hand and its surroundings
     min_outside: float = 0.35        # least fraction of the box outside the hand box ("seen apart")
     max_arm_cover: float = 0.4       # most fraction of the box inside the forearm region
     max_hand_cover: float = 0.45     # most fraction of the box inside the hand's own (landmark) region
@@ -110,9 +111,14 @@ class DiscoveryConfig:
     min_footprint_change: float = 0.3  # fraction of its footprint that must change when it leaves / arrives
     min_footprint_visible: float = 0.3  # ... measured on frames where this fraction of it is not hand or arm
     max_rest_change: float = 0.2     # rest fill: the footprint still looks as it did (changed fraction under this)
+    #: a discovered object that is a detector's track fills the rows that track lacks (else the
+    #: detector's track is kept as it is: the tracker already follows held objects)
+    fill_detector_tracks: bool = False
+    same_track_inside: float = 0.7   # ... or one box this much inside the other
     same_track_iou: float = 0.4      # a discovered object this close to a detector track (on most rows) is it
     tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(
         score_threshold=0.05, min_hits=2, max_age=10, max_gap=8, smooth=3, hand_score_threshold=None,
+        max_centroid_dist=0.6, max_area_ratio=2.0,
         class_groups=(), flicker_iou=None, birth_containment=0.6))
 
     def __post_init__(self) -> None:
@@ -315,28 +321,43 @@ class ObjectDiscovery:
         return out
 
     def _hand_blobs(self, fg8: np.ndarray, regions: Sequence[HandRegion]) -> list[tuple[int, np.ndarray]]:
-        cfg = self.cfg
+        """Per landmark hand: the box of the foreground components that touch it (within
+        ``reach``), counted within ``motion_window`` of its centre and ahead of its wrist."""
+        cv2, cfg = self.cv2, self.cfg
         out = []
-        h, w = fg8.shape
-        ys, xs = np.nonzero(fg8)
-        if len(xs) == 0:
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(fg8, connectivity=8)
+        if n <= 1:
             return out
-        P = np.column_stack([xs, ys]).astype(float)
+        h, w = fg8.shape
         for k, r in enumerate(regions):
             if r.forward is None:
                 continue
-            rel = P - r.centre
-            inside = np.hypot(rel[:, 0], rel[:, 1]) <= cfg.motion_window * r.size
+            reach = max(1, int(round(cfg.reach * r.size)))
+            x0, y0 = max(0, int(r.box[0]) - reach), max(0, int(r.box[1]) - reach)
+            x1, y1 = min(w, int(r.box[2]) + reach + 1), min(h, int(r.box[3]) + reach + 1)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            touching = np.unique(lab[y0:y1, x0:x1])
+            touching = touching[touching > 0]
+            if len(touching) == 0:
+                continue
+            R = int(np.ceil(cfg.motion_window * r.size))
+            wx0, wy0 = max(0, int(r.centre[0]) - R), max(0, int(r.centre[1]) - R)
+            wx1, wy1 = min(w, int(r.centre[0]) + R + 1), min(h, int(r.centre[1]) + R + 1)
+            sub = lab[wy0:wy1, wx0:wx1]
+            ys, xs = np.nonzero(np.isin(sub, touching))
+            if len(xs) == 0:
+                continue
+            P = np.column_stack([xs + wx0, ys + wy0]).astype(float)
+            inside = np.hypot(*(P - r.centre).T) <= cfg.motion_window * r.size
             # ahead of the wrist: the hand holds things in its fingers, the sleeve is behind
             ahead = (P - r.wrist) @ r.forward >= -0.2 * r.size
             sel = P[inside & ahead]
             if len(sel) < max(6, 0.04 * r.size * r.size):
                 continue
-            # the blob must touch the hand: its pixels nearest the hand within reach
-            x0, y0 = np.percentile(sel, 3, axis=0)
-            x1, y1 = np.percentile(sel, 97, axis=0)
-            box = np.array([x0, y0, x1 + 1, y1 + 1])
-            out.append((k, box))
+            bx0, by0 = np.percentile(sel, 2, axis=0)
+            bx1, by1 = np.percentile(sel, 98, axis=0)
+            out.append((k, np.array([bx0, by0, bx1 + 1, by1 + 1])))
         return out
 
     def _proposals(self, frame: np.ndarray, regions_full: Sequence[HandRegion]) -> list[tuple[int, np.ndarray, float]]:
@@ -352,6 +373,9 @@ class ObjectDiscovery:
             ca = (2 * s) ** 2
             for b, sc in zip(boxes, scores):
                 if _area(b) > cfg.max_crop_fraction * ca:
+                    continue
+                # ahead of the wrist (held in the fingers), not the forearm or body behind it
+                if (0.5 * (b[:2] + b[2:]) - r.wrist) @ r.forward < 0:
                     continue
                 out.append((k, b, float(sc)))
         return out
@@ -397,6 +421,9 @@ class ObjectDiscovery:
             if _box_gap(b, r.box) > cfg.reach * r.size:
                 continue
             if iou_matrix([b], [r.box])[0, 0] > cfg.max_hand_iou:
+                continue
+            # a box around the whole hand is the hand with what surrounds it, not a held object
+            if _inter(b, r.box) / max(ha, 1e-9) > cfg.max_hand_inside:
                 continue
             if 1.0 - _inter(b, r.box) / max(a, 1e-9) < cfg.min_outside:
                 continue
@@ -600,10 +627,15 @@ class ObjectDiscovery:
             # the same object as a detector track: fill that track's missing rows instead
             same = None
             for dinst, dt in (detectors or {}).items():
+                if dt.label.strip().lower() in NOT_OBJECTS:
+                    continue
                 both = rows[np.isfinite(dt.box[rows]).all(axis=1)]
                 if len(both) >= 2:
                     ious = np.array([iou_matrix([box[r]], [dt.box[r]])[0, 0] for r in both])
-                    if np.sum(ious >= cfg.same_track_iou) >= max(2, 0.3 * len(rows)):
+                    inside = np.array([_inter(box[r], dt.box[r]) / max(min(_area(box[r]), _area(dt.box[r])), 1e-9)
+                                       for r in both])
+                    same_rows = (ious >= cfg.same_track_iou) | (inside >= cfg.same_track_inside)
+                    if np.sum(same_rows) >= max(2, 0.3 * len(rows)):
                         same = dinst
                         break
             rest_before, rest_after = self._rests(box, rows)
@@ -615,13 +647,14 @@ class ObjectDiscovery:
                    "rest_after": None if rest_after is None else [round(float(v), 1) for v in rest_after],
                    "appearance": self._appearance(box, rows)}
             if same is not None:
-                dt = out[same]
-                nb = dt.box.copy()
-                miss = ~np.isfinite(nb).all(axis=1) & np.isfinite(box).all(axis=1)
-                nb[miss] = box[miss]
-                out[same] = ObjectTrack(dt.instance, dt.label, nb, dt.score)
                 rec["merged_into"] = same
-                rec["filled_rows"] = int(miss.sum())
+                if cfg.fill_detector_tracks:
+                    dt = out[same]
+                    nb = dt.box.copy()
+                    miss = ~np.isfinite(nb).all(axis=1) & np.isfinite(box).all(axis=1)
+                    nb[miss] = box[miss]
+                    out[same] = ObjectTrack(dt.instance, dt.label, nb, dt.score)
+                    rec["filled_rows"] = int(miss.sum())
                 meta_objs[same] = rec
                 continue
             label = name or GENERIC_LABEL

@@ -13,10 +13,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
+from pbd_bt.observe.discovery import DiscoveryConfig
 from pbd_bt.observe.tracker import HandSideConfig, TrackerConfig
 
 POSE_MODES = ("fallback", "on", "off")
 CLASS_FILTERS = ("ontology", "all")
+
+
+def _plain(v: Any) -> Any:
+    """Nested dataclasses -> dicts (JSON-ready meta)."""
+    if hasattr(v, "__dataclass_fields__"):
+        return {g.name: _plain(getattr(v, g.name)) for g in fields(v)}
+    return v
 
 
 @dataclass(frozen=True)
@@ -38,6 +46,12 @@ class PerceptionConfig:
     threads: int | None = None        # onnxruntime intra-op threads (default: min(2, cores))
     tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(max_gap=8, smooth=3))
     hand_sides: HandSideConfig = field(default_factory=HandSideConfig)
+    #: class-agnostic discovery of handled objects (:mod:`pbd_bt.observe.discovery`); off: only
+    #: the detector's classes make tracks
+    discover: bool = True
+    #: discovery settings; ``discovery.localizer`` None: the model cache's object_localizer when
+    #: it is there (else the ``proposals`` source is left out, with a warning)
+    discovery: DiscoveryConfig = field(default_factory=DiscoveryConfig)
 
     def __post_init__(self) -> None:
         if self.pose not in POSE_MODES:
@@ -54,7 +68,7 @@ class PerceptionConfig:
         out: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
-            out[f.name] = {g.name: getattr(v, g.name) for g in fields(v)} if hasattr(v, "__dataclass_fields__") else v
+            out[f.name] = _plain(v)
         return out
 
     @classmethod
@@ -64,4 +78,13 @@ class PerceptionConfig:
             d["tracker"] = TrackerConfig(**d["tracker"])
         if isinstance(d.get("hand_sides"), Mapping):
             d["hand_sides"] = HandSideConfig(**d["hand_sides"])
+        if isinstance(d.get("discovery"), Mapping):
+            dd = dict(d["discovery"])
+            if isinstance(dd.get("tracker"), Mapping):
+                dd["tracker"] = TrackerConfig(**{k: tuple(tuple(x) for x in v) if k == "class_groups" else v
+                                                 for k, v in dd["tracker"].items()})
+            for k in ("sources", "shadow_ratio"):
+                if k in dd:
+                    dd[k] = tuple(dd[k])
+            d["discovery"] = DiscoveryConfig(**dd)
         return cls(**d)

@@ -15,6 +15,12 @@ Per frame:
   whose box was inferred from the hand carrying the object;
 * hand roll — the in-plane angle of the knuckle axis from the hand landmarks
   (:attr:`~pbd_bt.observe.demonstration.HandTrack.roll`), rotation evidence for C10 when a held object is turned over;
+* handled objects of any class — :class:`~pbd_bt.observe.discovery.ObjectDiscovery` (on by
+  default, ``PerceptionConfig.discover``): motion with the hand and change where an object stood,
+  class-agnostic proposals on hand-centred crops (the Mobile Object Localizer, from
+  ``discovery.localizer`` or the model cache), and detector boxes of any class; a discovered
+  object is named by an overlapping detection's class, else ``object_N``; ``meta["discovery"]``
+  records per object its evidence sources, rest footprints and appearance;
 * the table region ``T`` is a ``dining table`` box seen in the first second, when there is one.
 
 Bad input raises :class:`~pbd_bt.errors.InputError` naming the file: a file OpenCV cannot open, a
@@ -178,6 +184,25 @@ def _merge_pose(hands: list[HandCandidate], pose: list[HandCandidate], diag: flo
     return out[:2] if len(out) > 2 else out
 
 
+def _make_discovery(cfg: PerceptionConfig, size: tuple[int, int], hands_backend: Any) -> Any:
+    """The discovery stage, or None (off, or no hand backend: discovery is about what hands handle)."""
+    if not cfg.discover or hands_backend is None:
+        return None
+    from pbd_bt.observe.discovery import ObjectDiscovery
+    dc = cfg.discovery
+    if "proposals" in dc.sources and not dc.localizer:
+        from pbd_bt.observe.backends.models import cached_path
+        p = cached_path("object_localizer")
+        if p.is_file():
+            dc = replace(dc, localizer=str(p))
+        else:
+            print(f"pbd-bt: warning: object discovery without class-agnostic proposals: the object localizer "
+                  f"is not in the model cache ({p}); run `pbd-bt models fetch object_localizer` or pass "
+                  "--localizer MODEL.onnx", file=sys.stderr)
+            dc = replace(dc, sources=tuple(s for s in dc.sources if s != "proposals"))
+    return ObjectDiscovery(dc, size)
+
+
 def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, fps: float | None = None,
                   max_frames: int | None = None, progress: bool = True, hands_backend: Any = None,
                   detector: Any = None) -> Demonstration:
@@ -216,11 +241,13 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     classifier = det is not None and getattr(det, "name", "").startswith("onnx:")
     if classifier:
         keep, filter_desc = make_class_filter(cfg.class_filter)
+    disc = _make_discovery(cfg, (W, H), hb)
+    raw_named: dict[int, Any] = {}
     # boxes above cfg.conf start and extend tracks; weaker ones (down to the tracker's
     # hand_score_threshold) only extend a track where a hand is at the object
     tracker = IoUTracker(replace(cfg.tracker, score_threshold=cfg.conf))
     candidates: list[list[HandCandidate]] = []
-    timing = {"decode": 0.0, "hands": 0.0, "pose": 0.0, "detect": 0.0}
+    timing = {"decode": 0.0, "hands": 0.0, "pose": 0.0, "detect": 0.0, "discovery": 0.0}
     n_hand_frames = n_pose_frames = n_det_frames = 0
     dropped_labels: dict[str, int] = {}
     total = src.count if max_frames is None else min(src.count or max_frames, max_frames)
@@ -258,6 +285,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
             if cands:
                 n_hand_frames += 1
             candidates.append(cands)
+            d = None
             if fut is not None:
                 d, dt = fut.result()
                 timing["detect"] += dt
@@ -272,13 +300,20 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
                 # a tracked object, a box of any class at its place and size is that object again
                 tracker.update(row, d.select(ok), hands=np.array(hand_boxes).reshape(-1, 4),
                                foreign=d.select(other) if classifier else None)
+            if disc is not None:
+                t0 = time.perf_counter()
+                disc.update(row, frame, cands, d if classifier else None)
+                if d is not None and classifier and len(d):
+                    # boxes that may name a discovered object (bounded: strong boxes only)
+                    raw_named[row] = d.select(np.nonzero(d.scores >= disc.cfg.name_min_score)[0])
+                timing["discovery"] += time.perf_counter() - t0
             row += 1
             bar.update(1)
     finally:
         bar.close()
         if pool is not None:
             pool.shutdown(wait=True)
-        for b in (hb, pose, det):
+        for b in (hb, pose, det, disc):
             if b is not None and hasattr(b, "close"):
                 b.close()
     wall = time.perf_counter() - t_start
@@ -299,6 +334,9 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     hands, hstats = assign_hand_sides(candidates, image_size=(W, H), frames=frames, config=hside)
     objects = tracker.tracks(n, frames)
     carried = {k: v for k, v in tracker.carried_frames.items() if v and k in objects}
+    if disc is not None:
+        objects, meta["discovery"] = disc.finish(frames, objects, raw_named)
+        meta["discovery"]["localizer"] = getattr(disc.localizer, "name", None)
     table = table_from_objects(objects, n_first=max(1, int(round(fps))))
     meta.update({
         "backends": {"hands": getattr(hb, "name", None), "pose": getattr(pose, "name", None) if pose else None,

@@ -42,6 +42,16 @@ MODELS: dict[str, ModelAsset] = {
         sha256=None,
         description="YOLOX-Nano, COCO 80 classes, 416x416 input (Megvii, Apache-2.0)",
     ),
+    "object_localizer": ModelAsset(
+        name="object_localizer",
+        url="https://github.com/Kazuhito00/Mobile-Object-Localizer-Sample/raw/"
+            "2372316/model/object_detection_mobile_object_localizer_v1_1_default_1.onnx",
+        filename="mobile_object_localizer_v1_192.onnx",
+        size=2_030_437,
+        sha256="78c8904bacec020a4ff0bc78d564c93e95c8630c09ef01eeda6f5e35c43fb38d",
+        description="Mobile Object Localizer v1 (Google, class-agnostic boxes, 192x192 input, Apache-2.0) "
+                    "for object discovery",
+    ),
 }
 DEFAULT_MODEL = "yolox_nano"
 
