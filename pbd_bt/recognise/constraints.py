@@ -251,6 +251,14 @@ class FrameData:
                 self._cache[key] = bool(np.max(np.abs(size - ref)) > 1e-4 * scale)
         return self._cache[key]
 
+    def top_height(self, obj: str) -> np.ndarray:
+        """(F,) height of the object's top face along ``up`` (as :meth:`underside_height`)."""
+        b = self.boxes[obj]
+        d = b.shape[1] // 2
+        up = np.asarray(self.scene.up, float)
+        ax = int(np.argmax(np.abs(up)))
+        return -b[:, ax] if up[ax] < 0 else b[:, d + ax]
+
     def diagonal_angle(self, obj: str) -> np.ndarray:
         """(F,) elevation angle (deg) of the box diagonal v: atan2(vertical, horizontal extent).
 

@@ -183,10 +183,8 @@ def load_action_defs(paths: Iterable[str | Path] = (), *, plugins: bool = True) 
     files += [p for p in given if all(p.resolve() != f.resolve() for f in files if f.exists())]
     for i, p in enumerate(files):
         p = Path(p)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError("action definition file not found", path=str(p)) from None
+        from pbd_bt.reading import YAML_CONFIG, read_text
+        text = read_text(p, what="action definition file", limits=YAML_CONFIG)
         for d in parse_action_defs(text, str(p)):
             if d.name in defs:
                 raise InputError(f"action {d.name!r} is already defined in {defs[d.name].source}", path=str(p))
@@ -240,9 +238,52 @@ def lift_height(fd: FrameData, obj: str, start: int, end: int) -> float:
     k = max(1, fd.th_n // 2)
     if not len(seg) or end - start + 1 < k:
         return 0.0
-    rise = np.nan_to_num(under[start:end + 1] - float(np.median(seg)), nan=-np.inf)
+    rise = under[start:end + 1] - float(np.median(seg))
+    cut = _cut_at_bottom(fd, obj)
+    if cut is not None and cut[start:end + 1].any():
+        # where the frame's bottom edge cuts the box (a close-up: the object is lifted toward
+        # the camera, out of the view's bottom) its underside is not seen: the top edge, which
+        # rises with the object, measures the lift instead
+        top = fd.top_height(obj)
+        tseg = top[max(start - settle, 0):start + settle + 1]
+        tseg = tseg[np.isfinite(tseg)]
+        c = cut[start:end + 1]
+        if len(tseg) and not cut[max(start - settle, 0):start + settle + 1].any():
+            rise = np.where(c, top[start:end + 1] - float(np.median(tseg)), rise)
+    rise = np.nan_to_num(rise, nan=-np.inf)
     held = np.lib.stride_tricks.sliding_window_view(rise, k).min(axis=1)
     return float(max(0.0, held.max()))
+
+
+def _image_extent(fd: FrameData) -> tuple[float, float]:
+    """2D image width and height: ``image_size`` where known, else where boxes stop on several
+    frames (a frame's edge cuts them all at one coordinate; one box's own extent is no edge);
+    inf where it cannot be told."""
+    if fd.demo.image_size:
+        return tuple(float(x) for x in fd.demo.image_size)  # type: ignore[return-value]
+    key = ("image_extent",)
+    if key not in fd._cache:
+        allb = [o.box for o in fd.demo.objects.values()] + [h.box for h in fd.demo.hands.values() if h.box is not None]
+        stack = np.concatenate(allb) if allb else np.zeros((0, 4))
+        stack = stack[np.isfinite(stack).all(axis=1)]
+        if not len(stack):
+            fd._cache[key] = (np.inf, np.inf)
+        else:
+            W, H = float(stack[:, 2].max()), float(stack[:, 3].max())
+            fd._cache[key] = (W if np.count_nonzero(stack[:, 2] >= W - 1.0) >= 3 else np.inf,
+                              H if np.count_nonzero(stack[:, 3] >= H - 1.0) >= 3 else np.inf)
+    return fd._cache[key]
+
+
+def _cut_at_bottom(fd: FrameData, obj: str) -> np.ndarray | None:
+    """2D (image y down): (F,) frames where the object's box reaches the image's bottom edge."""
+    if fd.demo.dim != 2 or fd.scene.up[1] >= 0:
+        return None
+    _, H = _image_extent(fd)
+    if not np.isfinite(H):
+        return None
+    with np.errstate(invalid="ignore"):
+        return fd.boxes[obj][:, 3] >= H - 1.0
 
 
 def lower_height(fd: FrameData, obj: str, start: int, end: int) -> float:
@@ -284,19 +325,7 @@ def _enters_view(fd: FrameData, obj: str) -> bool:
     if seen[0] > fd.th_n:
         return True
     edge = 1.0
-    if fd.demo.image_size:
-        W, H = (float(x) for x in fd.demo.image_size)
-    else:
-        # the far edges are where boxes stop on several frames (a frame's edge cuts them all
-        # at one coordinate); one box's own extent is not an edge
-        allb = [o.box for o in fd.demo.objects.values()] + [h.box for h in fd.demo.hands.values() if h.box is not None]
-        stack = np.concatenate(allb)
-        stack = stack[np.isfinite(stack).all(axis=1)]
-        W, H = float(stack[:, 2].max()), float(stack[:, 3].max())
-        if np.count_nonzero(stack[:, 2] >= W - edge) < 3:
-            W = np.inf
-        if np.count_nonzero(stack[:, 3] >= H - edge) < 3:
-            H = np.inf
+    W, H = _image_extent(fd)
     b = box[seen[0]]
     return bool(b[0] <= edge or b[1] <= edge or b[2] >= W - edge or b[3] >= H - edge)
 
