@@ -23,11 +23,23 @@ GPU driver when there is one, with the software lavapipe found by :mod:`pbd_bt.e
 ``scripts/setup_vulkan.sh``) otherwise, and without a render device (``render_backend="none"``:
 state observations only, physics unaffected) when neither is installed. Nothing is downloaded.
 
-``evaluate()``: ``objects_on_table`` / ``objects_upright`` (every object), ``particles_home``
-(fraction of each container's particles still inside it) and ``success`` (everything on the
-table, upright and at home: the scene is undisturbed). Reward modes ``sparse`` (success) and
-``none``. Observations: the agent's state plus, in state modes, the TCP pose and every object's
-pose (``extra/<name>_pose``: x, y, z, qw, qx, qy, qz).
+``evaluate()`` reports the task's goal (:mod:`pbd_bt.execute.sim.task_goal`): by default that of
+the bundled tree made for the scene (``trees/watering_plant.yaml`` for ``plant_watering``: at
+least 60 % of the can's water inside the plant's pot, and the can back, upright, where it was
+picked from); ``goal=`` takes another tree (spec or file) or a :class:`TaskGoal`. Per term a
+bool (pours also the fraction moved), ``undisturbed`` (nothing knocked over), ``success`` (every
+term and nothing knocked over: a zero-action episode does not succeed), ``dense_reward`` in
+[0, 1] and, as before, ``objects_on_table`` / ``objects_upright`` / ``particles_home`` (fraction
+of each container's particles still inside it). Reward modes ``sparse`` (success), ``dense`` and
+``normalized_dense`` (the goal's progress plus reaching for the next object; already in [0, 1])
+and ``none``. Observations: the agent's state plus, in state modes, the TCP pose and every
+object's pose (``extra/<name>_pose``: x, y, z, qw, qx, qy, qz).
+
+Batches: ``_load_scene`` builds every actor once for all sub-scenes (ManiSkill merges them),
+``_initialize_episode(env_idx)`` resets only the sub-scenes in ``env_idx`` (sub-scene ``i`` of a
+reset with seed ``s`` uses seed ``s + i``, or the i-th of a list of seeds), and ``evaluate()``
+returns ``(num_envs,)`` tensors computed for all sub-scenes at once. CPU PhysX runs one sub-scene
+per process (ManiSkill's rule); ``num_envs > 1`` needs ``sim_backend="physx_cuda"``.
 """
 
 from __future__ import annotations
@@ -48,16 +60,15 @@ from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose as MSPose
 from mani_skill.utils.structs.types import SimConfig
 
-from pbd_bt.execute.sim.env import _part_volume, particle_layout
-from pbd_bt.execute.sim.geometry import Part, Pose, quat_from_axis_angle, quat_mul, quat_to_mat, yaw_quat
-from pbd_bt.execute.sim.pouring import count_inside
+from pbd_bt.execute.sim.env import (add_object_parts, add_particle_shape, particle_layout, tune_object_body,
+                                    tune_particle_body)
+from pbd_bt.execute.sim.geometry import Pose, yaw_quat
 from pbd_bt.execute.sim.scene_spec import ObjectPose, SceneSpec, load_scene
+from pbd_bt.execute.sim.task_goal import TaskGoal, default_goal, evaluate_goal, goal_from_tree, inside_fraction
 
 ENV_ID = "PbdBt-Scene-v0"
 #: Objects start this high above the table (as in :class:`pbd_bt.execute.sim.env.SimEnv`).
 DROP_Z = 0.002
-_PARTICLE_COLOURS = {"water": [0.2, 0.45, 0.95], "milk": [0.95, 0.95, 0.92], "sauce": [0.8, 0.15, 0.1],
-                     "spaghetti": [0.95, 0.85, 0.45], "cereals": [0.85, 0.6, 0.25], "sand": [0.8, 0.7, 0.5]}
 
 
 def resolve_scene(scene: str | Path) -> Path:
@@ -102,16 +113,18 @@ class PbdBtSceneEnv(BaseEnv):
         particles: build containers' contents (default True).
         known_classes: ontology class names for validating the scene (None: the ontology).
         remove: object names to leave out of the scene.
+        goal: the task's goal: a :class:`~pbd_bt.execute.sim.task_goal.TaskGoal`, a tree spec or
+            tree file whose end state is the goal, or None (the bundled tree made for the scene).
         **kwargs: :class:`mani_skill.envs.sapien_env.BaseEnv`'s (``obs_mode``, ``control_mode``,
             ``render_mode``, ``render_backend``, ...); ``sim_backend`` defaults to ``"cpu"``.
     """
 
     SUPPORTED_ROBOTS = ["panda"]
-    SUPPORTED_REWARD_MODES = ("sparse", "none")
+    SUPPORTED_REWARD_MODES = ("sparse", "dense", "normalized_dense", "none")
 
     def __init__(self, *args: Any, scene: str | Path | SceneSpec = "plant_watering", robot_uids: str = "panda",
                  particles: bool = True, known_classes: Any = None, remove: tuple[str, ...] = (),
-                 **kwargs: Any):
+                 goal: Any = None, **kwargs: Any):
         spec = scene if isinstance(scene, SceneSpec) else load_scene(resolve_scene(scene),
                                                                       known_classes=known_classes)
         if remove:
@@ -125,7 +138,21 @@ class PbdBtSceneEnv(BaseEnv):
         #: Poses the last reset sampled (x, y, yaw per object) and the seed it used.
         self.initial_poses: dict[str, ObjectPose] = {}
         self.episode_seed: int | None = None
-        self._reset_seed: int | None = None
+        self._reset_seed: list[int] | None = None
+        if goal is None:
+            goal = default_goal(spec)
+        elif isinstance(goal, (str, Path)):
+            from pbd_bt.tree import load_any
+
+            goal = goal_from_tree(load_any(goal))
+        elif not isinstance(goal, TaskGoal):
+            goal = goal_from_tree(goal)
+        missing = [t for t in goal.terms for n in (getattr(t, "object", None), getattr(t, "source", None),
+                                                   getattr(t, "target", None)) if n and n not in spec.init]
+        if missing:
+            raise ValueError(f"the goal names objects the scene lacks: {missing}")
+        #: what evaluate() checks (see pbd_bt.execute.sim.task_goal)
+        self.goal: TaskGoal = goal
         kwargs.setdefault("sim_backend", "cpu")
         if "render_backend" not in kwargs:
             kwargs["render_backend"] = _default_render_backend()
@@ -165,26 +192,6 @@ class PbdBtSceneEnv(BaseEnv):
     def _material(friction: float) -> physx.PhysxMaterial:
         return physx.PhysxMaterial(friction, friction, 0.0)
 
-    @staticmethod
-    def _add_part(builder, part: Part, material, density: float, colour) -> None:
-        pose = sapien.Pose(list(part.pose.p), list(part.pose.q))
-        rgba = list(colour)[:3] + [1.0]
-        vis = sapien.render.RenderMaterial(base_color=rgba)
-        if part.kind == "box":
-            builder.add_box_collision(pose=pose, half_size=list(part.half_size), material=material, density=density)
-            builder.add_box_visual(pose=pose, half_size=list(part.half_size), material=vis)
-        elif part.kind in ("cylinder", "capsule"):
-            # SAPIEN's cylinders and capsules lie along their local x; ours along z.
-            q = quat_mul(part.pose.q, quat_from_axis_angle([0, 1, 0], -math.pi / 2))
-            pose = sapien.Pose(list(part.pose.p), list(q))
-            add_c = builder.add_cylinder_collision if part.kind == "cylinder" else builder.add_capsule_collision
-            add_v = builder.add_cylinder_visual if part.kind == "cylinder" else builder.add_capsule_visual
-            add_c(pose=pose, radius=part.radius, half_length=part.half_height, material=material, density=density)
-            add_v(pose=pose, radius=part.radius, half_length=part.half_height, material=vis)
-        else:
-            builder.add_sphere_collision(pose=pose, radius=part.radius, material=material, density=density)
-            builder.add_sphere_visual(pose=pose, radius=part.radius, material=vis)
-
     def _load_scene(self, options: dict):
         t = self.scene_spec.table
         b = self.scene.create_actor_builder()
@@ -203,75 +210,94 @@ class PbdBtSceneEnv(BaseEnv):
 
         nominal = {n: ObjectPose(i.position[0], i.position[1], i.yaw) for n, i in self.scene_spec.init.items()}
         self.objects, self.particles = {}, {}
+        # Every actor is built once for all sub-scenes (ManiSkill merges them into batched
+        # actors); parts, densities, colours and solver settings come from SimEnv's builder.
         for k, o in enumerate(self.scene_spec.objects):
-            geom = o.geometry
-            density = o.mass / max(sum(_part_volume(p) for p in geom.parts), 1e-9)
             ob = self.scene.create_actor_builder()
-            mat = self._material(o.friction)
-            for part in geom.parts:
-                colour = o.colour
-                if o.shape == "plant" and part.kind == "sphere":
-                    colour = (0.15, 0.55, 0.15)
-                self._add_part(ob, part, mat, density, colour)
+            add_object_parts(ob, o, self._material(o.friction), visual=True)
             p0 = nominal[o.name]
             # Built at its nominal place, lifted by its index so nothing overlaps before reset.
             ob.initial_pose = sapien.Pose([p0.x, p0.y, DROP_Z + 0.5 * k], list(yaw_quat(p0.yaw)))
             actor = ob.build(name=o.name)
             for body in actor._bodies:
-                body.set_solver_position_iterations(8)
-                body.set_solver_velocity_iterations(1)
+                tune_object_body(body)
             self.objects[o.name] = actor
             if o.contents is None or not self.with_particles:
                 continue
-            c = o.contents
-            pmat = self._material(c.friction)
-            pdens = c.mass / (4.0 / 3.0 * math.pi * c.radius ** 3)
-            colour = _PARTICLE_COLOURS.get(c.kind, [0.5, 0.5, 0.9])
+            pmat = self._material(o.contents.friction)
             parts = []
-            for i in range(c.count):
+            for i in range(o.contents.count):
                 pb = self.scene.create_actor_builder()
-                pb.add_sphere_collision(radius=c.radius, material=pmat, density=pdens)
-                pb.add_sphere_visual(radius=c.radius, material=sapien.render.RenderMaterial(base_color=[*colour, 1.0]))
+                add_particle_shape(pb, o.contents, pmat, visual=True)
                 pb.initial_pose = sapien.Pose([p0.x, p0.y, 2.0 + 0.5 * k + 0.03 * i])
                 pa = pb.build(name=f"{o.name}__particle{i}")
                 for body in pa._bodies:
-                    # Damping stands in for viscosity (as in SimEnv).
-                    body.set_linear_damping(0.2)
-                    body.set_angular_damping(3.0)
-                    body.set_max_depenetration_velocity(0.5)
+                    tune_particle_body(body)
                 parts.append(pa)
             self.particles[o.name] = parts
+        #: (num_envs, K, 2) where each object started this episode, per sub-scene
+        self.initial_xy = torch.zeros((self.num_envs, len(self.scene_spec.objects), 2), device=self.device)
+        #: (num_envs,) the seed of each sub-scene's episode
+        self.episode_seeds = torch.zeros(self.num_envs, dtype=torch.int64)
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed: Any = None, options: Any = None):
         if seed is None:
             self._reset_seed = None
         else:
-            self._reset_seed = int(seed[0] if np.iterable(seed) else seed)
+            self._reset_seed = [int(x) for x in (seed if np.iterable(seed) else [seed])]
         return super().reset(seed=seed, options=options)
 
+    def _seeds_for(self, env_idx: torch.Tensor) -> list[int]:
+        """The scene seed of each sub-scene in ``env_idx``: the reset's seed list, or its one
+        seed plus the sub-scene's index; unseeded resets draw from the episode RNG."""
+        idx = [int(i) for i in env_idx.cpu().numpy()]
+        given = self._reset_seed
+        if given is None:
+            return [int(self._episode_rng.randint(2 ** 31 - 1)) for _ in idx]
+        if len(given) == self.num_envs:
+            return [given[i] for i in idx]
+        return [given[0] + i for i in idx]
+
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
-        seed = self._reset_seed
-        if seed is None:
-            seed = int(self._episode_rng.randint(2 ** 31 - 1))
-        self.episode_seed = seed
-        self.initial_poses = self.scene_spec.sample_poses(seed)
-        # The same particle layout as SimEnv(seed): one generator, containers in file order.
-        rng = np.random.default_rng(seed + 7919)
-        for o in self.scene_spec.objects:
-            p = self.initial_poses[o.name]
-            world = Pose.from_pq([p.x, p.y, DROP_Z], yaw_quat(p.yaw))
-            actor = self.objects[o.name]
-            actor.set_pose(MSPose.create_from_pq(p=torch.tensor(np.array([world.p]), dtype=torch.float32),
-                                                 q=torch.tensor(np.array([world.q]), dtype=torch.float32)))
-            if o.contents is None:
-                continue
-            pts = world.apply(particle_layout(o, rng))
-            for pa, pt in zip(self.particles.get(o.name, []), pts):
-                pa.set_pose(MSPose.create_from_pq(p=torch.tensor(np.array([pt]), dtype=torch.float32)))
-        r = self.scene_spec.robot
+        b = len(env_idx)
+        seeds = self._seeds_for(env_idx)
+        spec = self.scene_spec
+        per_env = [spec.sample_poses(s) for s in seeds]
+        obj_p = {o.name: np.zeros((b, 3)) for o in spec.objects}
+        obj_q = {o.name: np.zeros((b, 4)) for o in spec.objects}
+        part_p = {name: np.zeros((b, len(ps), 3)) for name, ps in self.particles.items()}
+        for j, (seed, poses) in enumerate(zip(seeds, per_env)):
+            # The same particle layout as SimEnv(seed): one generator, containers in file order.
+            rng = np.random.default_rng(seed + 7919)
+            for o in spec.objects:
+                p = poses[o.name]
+                world = Pose.from_pq([p.x, p.y, DROP_Z], yaw_quat(p.yaw))
+                obj_p[o.name][j], obj_q[o.name][j] = world.p, world.q
+                if o.contents is None:
+                    continue
+                pts = world.apply(particle_layout(o, rng))
+                if o.name in part_p:
+                    part_p[o.name][j] = pts
+        dev = self.device
+        for o in spec.objects:
+            self.objects[o.name].set_pose(MSPose.create_from_pq(
+                p=torch.tensor(obj_p[o.name], dtype=torch.float32, device=dev),
+                q=torch.tensor(obj_q[o.name], dtype=torch.float32, device=dev)))
+        for name, parts in self.particles.items():
+            for i, pa in enumerate(parts):
+                pa.set_pose(MSPose.create_from_pq(p=torch.tensor(part_p[name][:, i], dtype=torch.float32, device=dev)))
+        xy = torch.tensor(np.array([[[poses[o.name].x, poses[o.name].y] for o in spec.objects] for poses in per_env]),
+                          dtype=torch.float32, device=dev)
+        self.initial_xy[env_idx] = xy
+        self.episode_seeds[env_idx.cpu()] = torch.tensor(seeds, dtype=torch.int64)
+        if 0 in [int(i) for i in env_idx.cpu().numpy()]:  # sub-scene 0: the single-env view
+            first = [int(i) for i in env_idx.cpu().numpy()].index(0)
+            self.episode_seed = seeds[first]
+            self.initial_poses = per_env[first]
+        r = spec.robot
         self.agent.robot.set_pose(self._base_pose())
-        self.agent.reset(torch.tensor([list(r.qpos)], dtype=torch.float32))
+        self.agent.reset(torch.tensor([list(r.qpos)] * b, dtype=torch.float32, device=dev))
 
     # ------------------------------------------------------------------ state
     def object_pose(self, name: str) -> Pose:
@@ -286,22 +312,33 @@ class PbdBtSceneEnv(BaseEnv):
             return np.zeros((0, 3))
         return np.array([pa.pose.p[0].cpu().numpy() for pa in ps], dtype=float)
 
+    def batched_state(self) -> dict[str, np.ndarray]:
+        """The state :func:`~pbd_bt.execute.sim.task_goal.evaluate_goal` reads, for all
+        sub-scenes: ``poses`` (N, K, 7), ``particles`` {container: (N, P, 3)}, ``held`` (N, K),
+        ``tcp`` (N, 3), ``initial_xy`` (N, K, 2)."""
+        names = [o.name for o in self.scene_spec.objects]
+        poses = torch.stack([self.objects[n].pose.raw_pose for n in names], dim=1)
+        held = torch.stack([self.agent.is_grasping(self.objects[n]) for n in names], dim=1)
+        parts = {n: torch.stack([pa.pose.p for pa in ps], dim=1).cpu().numpy().astype(float)
+                 for n, ps in self.particles.items() if ps}
+        return {"poses": poses.cpu().numpy().astype(float), "particles": parts,
+                "held": held.cpu().numpy().astype(bool), "tcp": self.agent.tcp.pose.p.cpu().numpy().astype(float),
+                "initial_xy": self.initial_xy.cpu().numpy().astype(float)}
+
     def evaluate(self) -> dict:
-        t = self.scene_spec.table
-        on_table, upright, home = True, True, 1.0
-        for o in self.scene_spec.objects:
-            p = self.object_pose(o.name)
-            off = np.abs(np.asarray(p.p[:2]) - np.asarray(t.center)) - np.asarray(t.size) / 2
-            on_table &= bool(p.p[2] > -0.03 and np.all(off <= 0.0))
-            upright &= bool(quat_to_mat(p.q)[2, 2] > math.cos(math.radians(20)))
-            if o.contents is not None and self.particles.get(o.name):
-                inside = count_inside(self.particle_positions(o.name), o.geometry, p)
-                home = min(home, float(inside.mean()))
+        st = self.batched_state()
+        res = evaluate_goal(self.goal, self.scene_spec, st["poses"], st["particles"], st["initial_xy"],
+                            st["held"], st["tcp"])
+        # informational: the fraction of each container's particles still inside it (minimum)
+        index = {o.name: i for i, o in enumerate(self.scene_spec.objects)}
+        home = np.ones(self.num_envs)
+        for name, pts in st["particles"].items():
+            interior = self.scene_spec.object(name).geometry.interior
+            home = np.minimum(home, inside_fraction(pts, st["poses"][:, index[name]], interior))
+        res["particles_home"] = home
         dev = self.device
-        return {"objects_on_table": torch.tensor([on_table], device=dev),
-                "objects_upright": torch.tensor([upright], device=dev),
-                "particles_home": torch.tensor([home], device=dev),
-                "success": torch.tensor([on_table and upright and home >= 0.95], device=dev)}
+        return {k: torch.tensor(v, device=dev, dtype=torch.bool if v.dtype == bool else torch.float32)
+                for k, v in res.items()}
 
     def _get_obs_extra(self, info: dict):
         obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
@@ -312,3 +349,9 @@ class PbdBtSceneEnv(BaseEnv):
 
     def compute_sparse_reward(self, obs: Any, action: Any, info: dict):
         return info["success"].to(torch.float32)
+
+    def compute_dense_reward(self, obs: Any, action: Any, info: dict):
+        return info["dense_reward"]
+
+    def compute_normalized_dense_reward(self, obs: Any, action: Any, info: dict):
+        return info["dense_reward"]  # already in [0, 1]
