@@ -26,6 +26,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--first-seed", type=cliargs.seed, default=0, metavar="S", help="first seed (default 0)")
     p.add_argument("--remove", action="append", default=[], metavar="OBJECT",
                    help="leave OBJECT out of the scene (repeatable), e.g. to test a substitute")
+    p.add_argument("--robot", metavar="NAME",
+                   help="the robot that runs the tree (a registered robot: panda, fetch, plugins'; "
+                        "default: the one the scene mounts)")
     p.add_argument("--leaf-budget", type=cliargs.positive(3600.0), default=60.0, metavar="S",
                    help="simulated seconds each skill may take (default 60)")
     p.add_argument("--min-rate", type=cliargs.fraction(), default=None, metavar="P",
@@ -65,9 +68,15 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
                              f"(objects: {', '.join(scene.object_names())})", path=args.scene)
     if args.jobs < 1:
         raise InputError("--jobs must be >= 1")
+    robot_kw = {}
+    if args.robot:
+        from pbd_bt.execute.sim.robots import get_robot
+        get_robot(args.robot)  # an unknown name fails here (exit 2)
+        robot_kw["robot"] = args.robot
     ev = evaluate(spec, args.scene, range(args.first_seed, args.first_seed + args.seeds),
                   jobs=args.jobs, ray=args.ray, progress=not args.no_progress, remove=args.remove,
-                  report_dir=args.report_dir, time_budget_per_leaf=args.leaf_budget, inject=args.inject)
+                  report_dir=args.report_dir, time_budget_per_leaf=args.leaf_budget, inject=args.inject,
+                  **robot_kw)
     print(ev.summary())
     if args.inject:
         hit = [r for r in ev.runs if (r.get("fault") or {}).get("injected")]

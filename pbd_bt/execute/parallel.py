@@ -94,7 +94,7 @@ def run_episode(ep: Episode) -> dict[str, Any]:
     rep = run_tree_in_sim(ep.tree, ep.scene, ep.seed, remove=ep.remove, **kwargs)
     if ep.report_path is not None:
         rep.write(ep.report_path)
-    return {"tree": rep.tree, "record": run_record(rep, ep.seed, ep.robot)}
+    return {"tree": rep.tree, "robot": getattr(rep, "robot", ep.robot), "record": run_record(rep, ep.seed, ep.robot)}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -241,7 +241,8 @@ def evaluate(tree: Any, scene: str | Path, seeds: Iterable[int], *, jobs: int = 
             bar.close()
     runs = [r["record"] for r in results]
     name = results[0]["tree"] if results else str(tree)
-    return Evaluation(name, str(scene), seeds, sum(int(r["success"]) for r in runs), runs, list(remove))
+    return Evaluation(name, str(scene), seeds, sum(int(r["success"]) for r in runs), runs, list(remove),
+                      robot or (results[0].get("robot") if results else None) or "panda")
 
 
 def deterministic_runs(runs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
