@@ -208,7 +208,7 @@ def compile_actions(seq: "ActionSequence | str | Path", *, scene: str | Path | M
 def load_tree(path: str | Path) -> "TreeSpec":
     """Load and validate a tree file: YAML (``pbd_bt.tree/1``) or BehaviorTree.CPP v4 XML
     (by suffix). Bad files raise :class:`pbd_bt.tree.spec.TreeValidationError` with file:line."""
-    from pbd_bt.tree.spec import load_any
+    from pbd_bt.tree import load_any
 
     return load_any(path)
 
@@ -220,7 +220,7 @@ def save_tree(spec: "TreeSpec", path: str | Path) -> None:
 
         save_xml(spec, path)
         return
-    from pbd_bt.tree.spec import save_tree as _save
+    from pbd_bt.tree import save_tree as _save
 
     _save(spec, path)
 

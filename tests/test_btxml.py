@@ -12,7 +12,7 @@ from pbd_bt.tree.btxml import (XElem, from_xml, load_xml, parse_with_py_trees, p
 from pbd_bt.errors import ValidationError
 from pbd_bt.execute.mock import MockWorld
 from pbd_bt.resources import data_dir
-from pbd_bt.tree.spec import (Inverter, Parallel, Provenance, Retry, Selector, Sequence, SkillNode,
+from pbd_bt.tree import (Inverter, Parallel, Provenance, Retry, Selector, Sequence, SkillNode,
                           Substitution, SubtreeRef, Timeout, TreeSpec, TreeValidationError,
                           build_root, load_tree, normalise_tree, seed_blackboard)
 from pbd_bt_skills import Skill, default_registry
@@ -51,7 +51,7 @@ def check_btcpp_v4(root: XElem) -> None:
         assert model.tag in ("Action", "SubTree") and "ID" in model.attrib
         ports = {}
         for port in model.children:
-            assert port.tag == "input_port" and PORT_NAME.match(port.attrib["name"])
+            assert port.tag in ("input_port", "output_port") and PORT_NAME.match(port.attrib["name"])
             ports[port.attrib["name"]] = port.attrib.get("type")
         if model.tag == "Action":
             actions[model.attrib["ID"]] = ports
@@ -70,6 +70,9 @@ def check_btcpp_v4(root: XElem) -> None:
             assert set(elem.attrib) - extra <= {"name", *DECORATOR[elem.tag]}
             for key in DECORATOR[elem.tag]:
                 int(elem.attrib[key])
+        elif elem.tag == "Script":  # an initial blackboard value
+            assert not elem.children and set(elem.attrib) <= {"name", "code"}
+            assert re.fullmatch(r"[A-Za-z]\w*:=('[^']*'|true|false|[-+0-9.]+)", elem.attrib["code"])
         elif elem.tag == "SubTree":
             assert not elem.children and elem.attrib["ID"] in trees
             assert elem.attrib.get("_autoremap") == "true"
@@ -106,6 +109,10 @@ def _shape(root) -> list[tuple[str, str]]:
     stack = [root]
     while stack:
         node = stack.pop()
+        if node.name == "blackboard_init" or type(node).__name__ == "ScriptNode":
+            # the exporter's initial-value Scripts: the values, not tree structure
+            stack.extend(reversed(node.children))
+            continue
         if not isinstance(node, py_trees.decorators.PassThrough):
             kind = node.skill_name if isinstance(node, Skill) else \
                 next(c.__name__ for c in type(node).__mro__ if c.__module__.startswith("py_trees.")
@@ -146,7 +153,7 @@ def everything() -> TreeSpec:
         name="everything", description="desc <with> & \"quotes\"\nand a newline", scene="kitchen",
         objects={"mug": "Mug", "pot": "Pot", "plant": "Plant"},
         blackboard={"i": 3, "f": 2.5, "b": False, "s": "text;with|marks", "nums": (1, 2.5, -3),
-                    "strs": ("a;b", "c"), "empty": ()},
+                    "strs": ("a;b", "c"), "empty": (), "angle": 100.0},
         root=Sequence("root", [
             Selector("choose", [Inverter("inv", SkillNode("g1", "grasp", {"object": "mug"}), prov),
                                 Retry("again", SkillNode("g2", "grasp", {"object": "mug",
@@ -171,7 +178,8 @@ def test_every_construct_round_trips_through_xml():
     assert '<Parallel name="par" success_count="1" failure_count="1"' in text
     assert '<Parallel name="par_all" success_count="-1" failure_count="1">' in text
     assert 'pose="0.1;0.2;0.3"' in text and 'tilt_angle="{angle}"' in text
-    assert '_substitutions="object|cup_1|mug|a%7Cb%3Bc %7Bd%7D"' in text
+    assert 'substitutions="object|cup_1|mug|a%7Cb%3Bc %7Bd%7D"' in text  # in a comment
+    assert '<Script name="set_angle" code="angle:=100.0"/>' in text
 
 
 def test_import_accepts_action_id_form_and_missing_names():

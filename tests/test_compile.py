@@ -15,14 +15,14 @@ from pbd_bt.tree.grounding import GroundingError, load_scene_objects
 from pbd_bt.execute.mock import MockWorld, mock_objects, run_mock
 from pbd_bt.recognise.recogniser import recognise
 from pbd_bt.synth.streams import Script, make_demo
-from pbd_bt.tree.spec import SkillNode, SubtreeRef, build_tree, dumps_tree, iter_nodes, loads_tree
+from pbd_bt.tree import SkillNode, SubtreeRef, build_tree, dumps_tree, iter_nodes, loads_tree
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 def _primary(node):
     """Skill leaves in order, leaving out the recovery branches (re-grasp and redo)."""
-    from pbd_bt.tree.spec import children_of
+    from pbd_bt.tree import children_of
     if isinstance(node, SkillNode):
         return [node]
     if node.provenance is not None and (node.provenance.note or "").startswith("recovery"):

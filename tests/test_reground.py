@@ -9,7 +9,7 @@ import pytest
 from pbd_bt.tree.grounding import GroundingError, load_scene_objects
 from pbd_bt.knowledge.ontology import Ontology
 from pbd_bt.tree.reground import object_requirements, reground_tree
-from pbd_bt.tree.spec import dumps_tree, iter_nodes, load_tree, loads_tree, validate_tree, SkillNode
+from pbd_bt.tree import dumps_tree, iter_nodes, load_tree, loads_tree, validate_tree, SkillNode
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "sim_scenes" / "plant_watering.yaml"

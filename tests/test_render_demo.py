@@ -281,7 +281,7 @@ def test_evaluate_rendered_compiles_and_runs_the_recognised_sequence(tmp_path):
     from pbd_bt.knowledge.ontology import Ontology
     from pbd_bt.recognise.recogniser import recognise
     from pbd_bt.synth.render import _compile_and_run, observe_rendered
-    from pbd_bt.tree.spec import load_tree
+    from pbd_bt.tree import load_tree
     video, _, colour_p = _bundled()
     onto = Ontology.load()
     rec = recognise(observe_rendered(video, colour_p), onto)

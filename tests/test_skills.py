@@ -15,7 +15,7 @@ import pytest
 
 from pbd_bt.errors import PbdBtError
 from pbd_bt.execute.mock import MockWorld
-from pbd_bt.tree.spec import TickClock
+from pbd_bt.tree import TickClock
 from pbd_bt.execute.world import FailureReason, JobResult
 from pbd_bt_skills import (LAST_FAILURE_KEY, NO_DEFAULT, JobParams, PluginError, Port, Skill,
                            SkillRegistrationError, SkillRegistry, UnknownSkillError,
@@ -342,7 +342,7 @@ def test_preemption_calls_terminate_and_cancels_the_job():
 
 
 def test_selector_preempts_running_child_when_timeout_fires():
-    from pbd_bt.tree.spec import TickTimeout
+    from pbd_bt.tree import TickTimeout
 
     world = MockWorld(OBJECTS, ticks_per_job=10, tick_seconds=0.1)
     grasp = REGISTRY.get("grasp")("slow_grasp", {"object": "watering_can"})

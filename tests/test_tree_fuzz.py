@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from pbd_bt.tree.btxml import from_xml, to_xml
 from pbd_bt.errors import ValidationError
 from pbd_bt.resources import data_dir
-from pbd_bt.tree.spec import (KINDS, Inverter, Parallel, Provenance, Retry, Selector, Sequence,
+from pbd_bt.tree import (KINDS, Inverter, Parallel, Provenance, Retry, Selector, Sequence,
                           SkillNode, Substitution, SubtreeRef, Timeout, TreeSpec, dumps_tree,
                           loads_tree, normalise_tree)
 
@@ -236,7 +236,7 @@ def specs(draw):
         st.one_of(st.integers(-1000, 1000), st.floats(-1e6, 1e6, allow_nan=False), st.booleans(),
                   safe_text, st.lists(st.floats(-5, 5, allow_nan=False), max_size=3)),
         max_size=3))
-    blackboard["tilt"] = draw(st.floats(0, 180, allow_nan=False))
+    blackboard["tilt"] = draw(st.floats(20, 180, allow_nan=False))  # pour tilt_angle range
     return TreeSpec(name="fuzzed", root=root, subtrees={"sub": sub}, blackboard=blackboard,
                     objects={o: "Thing" for o in OBJECTS},
                     description=draw(st.none() | safe_text))

@@ -17,7 +17,7 @@ from pbd_bt.cli import main
 from pbd_bt.errors import ValidationError
 from pbd_bt.execute.mock import MockWorld, run_mock, run_tree
 from pbd_bt.resources import data_dir
-from pbd_bt.tree.spec import (Inverter, Parallel, Provenance, Retry, Selector, Sequence,
+from pbd_bt.tree import (Inverter, Parallel, Provenance, Retry, Selector, Sequence,
                           SkillNode, Substitution, SubtreeRef, TickTimeout, Timeout, TreeSpec,
                           TreeValidationError, build_root, build_tree, count_nodes, dumps_tree,
                           load_tree, loads_tree, normalise_tree, skills_used, validate_tree)
@@ -488,7 +488,9 @@ def test_cli_run_mock_writes_a_report(tmp_path, capsys):
     assert json.loads(report.read_text())["last_failure"]["reason"] == "spilled"
     assert main(["run", WATER, "--mock", "--fail", "nonsense"]) == 2
     assert main(["run", WATER, "--mock", "--fail", "x=not_a_reason"]) == 2
-    assert list(report.parent.iterdir()) == [report]  # atomic writes leave no temporaries
+    # atomic writes leave no temporaries (the run's status picture sits beside the report)
+    assert sorted(p.name for p in report.parent.iterdir()
+                  if p.suffix not in (".svg", ".png")) == [report.name]
 
 
 def test_cli_run_needs_mock_or_scene(capsys):

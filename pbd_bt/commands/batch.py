@@ -37,7 +37,7 @@ def cmd_evaluate_batch(args: argparse.Namespace) -> int:
     if args.min_rate is not None and not 0.0 <= args.min_rate <= 1.0:
         raise InputError("--min-rate must be in [0, 1]")
     spec = load_batch(args.batch)
-    from pbd_bt.tree.spec import load_any
+    from pbd_bt.tree import load_any
 
     for t in spec.trees:  # bad trees fail here, before any simulation
         load_any(t)

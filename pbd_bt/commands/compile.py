@@ -37,7 +37,7 @@ def cmd_compile(args) -> int:
     name = args.name or Path(src).name.split(".")[0]
     res = compile_actions(seq, scene_objects=scene_objects, ontology=onto, overrides=overrides, name=name,
                           retries=args.retries, scene=scene_name, recovery=not args.no_recovery)
-    from pbd_bt.tree.spec import count_nodes, dumps_tree
+    from pbd_bt.tree import count_nodes, dumps_tree
     text = dumps_tree(res.spec)
     out = args.output or f"{res.spec.name}.tree.yaml"
     xml_text = None

@@ -70,7 +70,7 @@ def cmd_demo(args) -> int:
     print(f"== compile (grounded in {scene.name})")
     from pbd_bt.tree.compile import compile_actions
     from pbd_bt.tree.grounding import load_scene_objects
-    from pbd_bt.tree.spec import dumps_tree, save_tree
+    from pbd_bt.tree import dumps_tree, save_tree
     res = compile_actions(seq, scene_objects=load_scene_objects(scene), ontology=onto, name="watering_plant",
                           scene=scene.stem)
     tree_path = out / "watering_plant.tree.yaml"

@@ -58,7 +58,7 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
     from pbd_bt.fileio import write_json_atomic
     from pbd_bt.execute.parallel import evaluate
     from pbd_bt.execute.sim.scene_spec import load_scene
-    from pbd_bt.tree.spec import load_any
+    from pbd_bt.tree import load_any
 
     spec = load_any(args.tree)  # bad trees fail here, before any simulation
     scene = load_scene(args.scene)

@@ -38,6 +38,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--scene", metavar="SCENE",
                    help="run in the simulator with this scene file (sim_scenes/*.yaml)")
     p.add_argument("--video", metavar="MP4", help="simulation: also render the run to a video")
+    p.add_argument("--robot", metavar="NAME",
+                   help="simulation: the robot that runs the tree (a registered robot: panda, fetch, "
+                        "plugins'; default: the one the scene mounts)")
     p.add_argument("--remove", action="append", default=[], metavar="OBJECT",
                    help="simulation: leave OBJECT out of the scene (repeatable); objects of the tree "
                         "the scene lacks are re-grounded to substitutes through the ontology")
@@ -66,6 +69,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("target", metavar="OUT")
     p.set_defaults(func=cmd_convert)
 
+    p = subparsers.add_parser("kinds", help="list registered node kinds (built-in and plugins)")
+    p.set_defaults(func=cmd_kinds)
+
 
 def _problems(exc: Exception) -> list[str]:
     problems = getattr(exc, "problems", None)
@@ -74,7 +80,7 @@ def _problems(exc: Exception) -> list[str]:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     from pbd_bt.errors import PbdBtError
-    from pbd_bt.tree.spec import count_nodes, load_any, skills_used
+    from pbd_bt.tree import count_nodes, load_any, skills_used
 
     failed = 0
     for path in args.trees:
@@ -93,30 +99,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def render_tree(spec: Any, registry: Any = None) -> str:
-    """Unicode outline of a spec with subtrees expanded and leaf parameters shown."""
-    from pbd_bt.tree.spec import (Inverter, Parallel, Retry, Selector, Sequence, SkillNode,
-                              SubtreeRef, Timeout, expanded_nodes)
+    """Unicode outline of a spec with subtrees expanded and leaf parameters shown; each line is
+    the node kind's own label (:meth:`pbd_bt.tree.kinds.NodeKind.label`)."""
+    from pbd_bt.tree import default_kinds, expanded_nodes
+
+    kinds = default_kinds()
 
     def label(node: Any, params: dict[str, Any]) -> str:
-        if isinstance(node, SkillNode):
-            args = ", ".join(f"{k}={_fmt(v)}" for k, v in params.items())
-            return f"{node.name}: {node.skill}({args})"
-        if isinstance(node, Sequence):
-            return f"[sequence] {node.name}"
-        if isinstance(node, Selector):
-            return f"[selector] {node.name}"
-        if isinstance(node, Parallel):
-            return f"[parallel {node.policy}] {node.name}"
-        if isinstance(node, Retry):
-            return f"[retry: up to {node.num_failures} failures] {node.name}"
-        if isinstance(node, Timeout):
-            return f"[timeout {node.seconds:g} s] {node.name}"
-        if isinstance(node, Inverter):
-            return f"[inverter] {node.name}"
-        if isinstance(node, SubtreeRef):
-            remap = ", ".join(f"{k}={v}" for k, v in node.remap.items())
-            return f"[subtree {node.subtree}] {node.name}" + (f" ({remap})" if remap else "")
-        return repr(node)
+        kind = kinds.of(node)
+        return kind.label(node, params) if kind is not None else repr(node)
 
     items = list(expanded_nodes(spec))
     lines = []
@@ -139,17 +130,9 @@ def render_tree(spec: Any, registry: Any = None) -> str:
     return "\n".join(lines)
 
 
-def _fmt(value: Any) -> str:
-    if isinstance(value, tuple):
-        return "[" + ", ".join(_fmt(v) for v in value) + "]"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return str(value)
-
-
 def cmd_show(args: argparse.Namespace) -> int:
     from pbd_bt.errors import InputError
-    from pbd_bt.tree.spec import build_root, count_nodes, load_any, skills_used
+    from pbd_bt.tree import build_root, count_nodes, load_any, skills_used
 
     spec = load_any(args.tree)
     if args.py_trees or args.png or args.svg:
@@ -207,7 +190,7 @@ def _check_fail_targets(spec: Any, fail: dict[str, Any], tree_path: str) -> None
     inject nothing and the run would report a success it was not asked for."""
     from pbd_bt.errors import InputError
     from pbd_bt.reading import printable
-    from pbd_bt.tree.spec import definitions, iter_nodes, skills_used
+    from pbd_bt.tree import definitions, iter_nodes, skills_used
 
     names = {str(n.name) for _, root in definitions(spec) for n in iter_nodes(root)
              if getattr(n, "name", None)}
@@ -251,6 +234,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         from pbd_bt.execute.sim.runner import run_tree_file  # imports the simulator lazily
 
         extra: dict = {} if args.max_ticks is None else {"max_ticks": args.max_ticks}
+        if args.robot:
+            from pbd_bt.execute.sim.robots import get_robot
+            get_robot(args.robot)  # an unknown name fails here (exit 2), before any simulation
+            extra["robot"] = args.robot
         if args.remove:
             from pbd_bt.execute.sim.scene_spec import load_scene
             scene = load_scene(args.scene)
@@ -270,10 +257,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.video:
             print(f"wrote {args.video}")
         return 0 if report.succeeded else 1
-    if args.video or args.remove:
-        raise InputError("--video and --remove need a simulation run (--scene)")
+    if args.video or args.remove or args.robot:
+        raise InputError("--video, --remove and --robot need a simulation run (--scene)")
     from pbd_bt.execute.mock import run_mock
-    from pbd_bt.tree.spec import load_any
+    from pbd_bt.tree import load_any
 
     if args.max_ticks is None:
         args.max_ticks = 1000
@@ -304,18 +291,23 @@ def cmd_skills(args: argparse.Namespace) -> int:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from pbd_bt.errors import InputError
-    from pbd_bt.tree.spec import load_any, save_tree
+    from pbd_bt.tree import load_any, save_any
 
     spec = load_any(args.source)
-    target = args.target.lower()
-    if target.endswith(".xml"):
-        from pbd_bt.tree.btxml import save_xml
-
-        save_xml(spec, args.target)
-    elif target.endswith((".yaml", ".yml")):
-        save_tree(spec, args.target)
-    else:
-        raise InputError("output must end in .yaml, .yml or .xml", path=args.target)
+    save_any(spec, args.target)
     print(f"wrote {args.target}")
+    return 0
+
+
+def cmd_kinds(args: argparse.Namespace) -> int:
+    from pbd_bt.tree import default_kinds
+
+    kinds = default_kinds()
+    for kind in kinds:
+        opts = ", ".join(f"{o.key}: {o.type.__name__}" + ("" if o.required else
+                                                         f" = {o.default!r}")
+                         for o in kind.options)
+        xml = kind.xml_tag or "/".join(kind.xml_aliases) or "-"
+        print(f"{kind.key:28s} {kind.shape.value:9s} <{xml}>  {kind.summary}"
+              + (f"  [{opts}]" if opts else "") + f"  ({kinds.origin(kind.key)})")
     return 0

@@ -39,7 +39,7 @@ import py_trees
 from pbd_bt.skill.base import LAST_FAILURE_KEY, Skill
 
 from pbd_bt.fileio import write_json_atomic
-from pbd_bt.tree.spec import TickClock, TreeSpec, build_tree, objects_used, seed_blackboard
+from pbd_bt.tree import TickClock, TreeSpec, build_tree, objects_used, seed_blackboard
 from pbd_bt.execute.world import FailureReason, JobResult
 
 REPORT_FORMAT = "pbd_bt.report/1"

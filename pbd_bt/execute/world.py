@@ -46,14 +46,18 @@ class JobResult:
     reason: FailureReason | None = None
     message: str = ""
     metrics: Mapping[str, Any] = field(default_factory=dict)
+    #: Values of the skill's output ports (port name -> value), reported with SUCCESS; the skill
+    #: writes those its tree node remaps to ``{key}`` onto the blackboard.
+    outputs: Mapping[str, Any] = field(default_factory=dict)
 
     @classmethod
     def running(cls, **metrics: Any) -> "JobResult":
         return cls(JobStatus.RUNNING, metrics=metrics)
 
     @classmethod
-    def success(cls, message: str = "", **metrics: Any) -> "JobResult":
-        return cls(JobStatus.SUCCESS, message=message, metrics=metrics)
+    def success(cls, message: str = "", *, outputs: Mapping[str, Any] | None = None,
+                **metrics: Any) -> "JobResult":
+        return cls(JobStatus.SUCCESS, message=message, metrics=metrics, outputs=dict(outputs or {}))
 
     @classmethod
     def failure(cls, reason: FailureReason, message: str, **metrics: Any) -> "JobResult":

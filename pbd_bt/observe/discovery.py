@@ -195,10 +195,11 @@ class ObjectDiscovery:
             self.localizer = ObjectLocalizer(cfg.localizer, min_score=cfg.min_proposal_score)
         self.tracker = IoUTracker(cfg.tracker)
         self.bg: np.ndarray | None = None        # float32 (h, w, 3) background
-        self.known: np.ndarray | None = None     # bool: background seen unoccluded
+        self.known: np.ndarray | None = None     # uint8 255: background seen unoccluded
         self.still: np.ndarray | None = None     # uint8: frames a foreground pixel has been still
-        self.prev: np.ndarray | None = None      # float32 previous (blurred) frame
+        self.prev: np.ndarray | None = None      # uint8 previous (blurred) frame
         self.prev_grey: np.ndarray | None = None
+        self._prev_g: np.ndarray | None = None
         self.prev_mask: np.ndarray | None = None
         #: per row: 2x3 affine from the previous frame to this one (work px); None: not fitted
         self.camera: list[np.ndarray | None] = []
@@ -210,6 +211,8 @@ class ObjectDiscovery:
         self._hist: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # row -> [(box, hist)]
         self._frames: dict[int, tuple[np.ndarray, np.ndarray, tuple[int, int]]] = {}
         self.timing = {"motion": 0.0, "proposals": 0.0, "track": 0.0}
+        self._k3 = np.ones((3, 3), np.uint8)
+        self._k9 = np.ones((9, 9), np.uint8)
 
     # -- per frame ---------------------------------------------------------------------------
 
@@ -239,83 +242,105 @@ class ObjectDiscovery:
         return hand, arm
 
     def _camera_motion(self, grey: np.ndarray, avoid: np.ndarray) -> np.ndarray | None:
+        """Similarity transform previous -> this frame (work px) from sparse optical flow of
+        background corners (hands and arms masked out; RANSAC), at half the work size; None when
+        too few background points agree."""
         cv2, cfg = self.cv2, self.cfg
+        g = cv2.pyrDown(grey)
         if self.prev_grey is None:
+            self._prev_g = g
             return np.array([[1.0, 0, 0], [0, 1.0, 0]])
-        mask = np.where(self.prev_mask > 0, 0, 255).astype(np.uint8)
-        pts = cv2.goodFeaturesToTrack(self.prev_grey, maxCorners=200, qualityLevel=0.01, minDistance=6, mask=mask)
+        mask = cv2.resize(cv2.bitwise_not(self.prev_mask), (g.shape[1], g.shape[0]), interpolation=cv2.INTER_NEAREST)
+        prev_g = self._prev_g
+        self._prev_g = g
+        pts = cv2.goodFeaturesToTrack(prev_g, maxCorners=120, qualityLevel=0.01, minDistance=4, mask=mask)
         if pts is None or len(pts) < cfg.min_camera_points:
             return None
-        nxt, st, _ = cv2.calcOpticalFlowPyrLK(self.prev_grey, grey, pts, None, winSize=(15, 15), maxLevel=2)
+        nxt, st, _ = cv2.calcOpticalFlowPyrLK(prev_g, g, pts, None, winSize=(11, 11), maxLevel=2)
         ok = st.reshape(-1) == 1
         if ok.sum() < cfg.min_camera_points:
             return None
         p0, p1 = pts.reshape(-1, 2)[ok], nxt.reshape(-1, 2)[ok]
         # points landing on a hand or arm now are not background
-        ix = np.clip(p1.astype(int), 0, [grey.shape[1] - 1, grey.shape[0] - 1])
+        ix = np.clip((2 * p1).astype(int), 0, [grey.shape[1] - 1, grey.shape[0] - 1])
         bgpt = avoid[ix[:, 1], ix[:, 0]] == 0
         p0, p1 = p0[bgpt], p1[bgpt]
         if len(p0) < cfg.min_camera_points:
             return None
-        M, inl = cv2.estimateAffinePartial2D(p0, p1, method=cv2.RANSAC, ransacReprojThreshold=1.0)
+        M, inl = cv2.estimateAffinePartial2D(p0, p1, method=cv2.RANSAC, ransacReprojThreshold=0.75)
         if M is None or inl is None or inl.sum() < max(cfg.min_camera_points, 0.4 * len(p0)):
             return None
+        M = M.copy()
+        M[:, 2] *= 2.0  # half size -> work size
         return M
+
+    def _chanmax(self, a: np.ndarray) -> np.ndarray:
+        c = self.cv2.split(a)
+        return self.cv2.max(self.cv2.max(c[0], c[1]), c[2])
 
     def _motion(self, small: np.ndarray, regions: Sequence[HandRegion], hand: np.ndarray,
                 arm: np.ndarray) -> list[tuple[int, np.ndarray]]:
-        """Foreground boxes (work px) per hand index: what moves with each hand."""
+        """Foreground boxes (work px) per hand index: what moves with each hand. OpenCV
+        operations on uint8 images throughout (a few ms a frame on a busy core)."""
         cv2, cfg = self.cv2, self.cfg
-        img = cv2.GaussianBlur(small, (5, 5), 0).astype(np.float32)
+        img8 = cv2.GaussianBlur(small, (5, 5), 0)
+        img = img8.astype(np.float32)
         grey = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
         avoid = cv2.bitwise_or(hand, arm)
+        free = cv2.bitwise_not(avoid)
         h, w = grey.shape
         M = self._camera_motion(grey, avoid)
         self.camera.append(M)
         out: list[tuple[int, np.ndarray]] = []
-        if self.bg is None:
-            self.bg = img.copy()
-            self.known = avoid == 0
-            self.still = np.zeros((h, w), np.uint8)
-        else:
-            if M is None:
+        if self.bg is None or M is None:
+            if self.bg is not None:
                 # camera motion unknown: no evidence from this frame, start the model afresh
                 self.camera_failed += 1
-                self.bg = img.copy()
-                self.known = avoid == 0
-                self.still[:] = 0
-            else:
-                moved = abs(M[0, 2]) + abs(M[1, 2]) > 0.25 or abs(M[0, 1]) > 1e-3 or abs(M[0, 0] - 1) > 1e-3
-                if moved:
-                    self.bg = cv2.warpAffine(self.bg, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
-                    kn = cv2.warpAffine(self.known.astype(np.uint8), M, (w, h), borderValue=0)
-                    self.known = kn > 0
-                    self.prev = cv2.warpAffine(self.prev, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
-                diff = np.abs(img - self.bg).max(axis=2)
-                fg = (diff > cfg.fg_threshold) & self.known & (avoid == 0)
-                # shadows: darker than the background with its chromaticity
-                sb = self.bg.sum(axis=2) + 1.0
-                si = img.sum(axis=2) + 1.0
-                ratio = si / sb
-                chroma = np.abs(img / si[..., None] - self.bg / sb[..., None]).max(axis=2)
+            self.bg = img.copy()
+            self.known = free.copy()
+            self.still = np.zeros((h, w), np.uint8)
+        else:
+            # sub-pixel jitter of a still camera is not motion (warping would only blur the model)
+            moved = abs(M[0, 2]) + abs(M[1, 2]) > 0.5 or abs(M[0, 1]) > 2e-3 or abs(M[0, 0] - 1) > 2e-3
+            if moved:
+                self.bg = cv2.warpAffine(self.bg, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
+                self.known = cv2.warpAffine(self.known, M, (w, h), flags=cv2.INTER_NEAREST, borderValue=0)
+                self.prev = cv2.warpAffine(self.prev, M, (w, h), borderMode=cv2.BORDER_REPLICATE)
+                self.still = cv2.warpAffine(self.still, M, (w, h), flags=cv2.INTER_NEAREST, borderValue=0)
+            bg8 = cv2.convertScaleAbs(self.bg)
+            diff = self._chanmax(cv2.absdiff(img8, bg8))
+            _, fg8 = cv2.threshold(diff, cfg.fg_threshold, 255, cv2.THRESH_BINARY)
+            fg8 = cv2.bitwise_and(cv2.bitwise_and(fg8, self.known), free)
+            ys, xs = np.nonzero(fg8)
+            if len(xs):
+                # shadows: darker than the background with its chromaticity (checked on the
+                # foreground pixels only)
+                a = img[ys, xs] + 1.0
+                b = self.bg[ys, xs] + 1.0
+                sa, sb = a.sum(axis=1), b.sum(axis=1)
+                ratio = sa / sb
+                chroma = np.abs(a / sa[:, None] - b / sb[:, None]).max(axis=1)
                 shadow = (ratio > cfg.shadow_ratio[0]) & (ratio < cfg.shadow_ratio[1]) & (chroma < cfg.shadow_chroma)
-                fg &= ~shadow
-                fg8 = cv2.morphologyEx(fg.astype(np.uint8) * 255, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-                out = self._hand_blobs(fg8, regions)
-                # background upkeep: learn where nothing is; absorb still foreground away from hands
-                near = cv2.dilate(hand, np.ones((9, 9), np.uint8)) > 0
-                frame_still = np.abs(img - self.prev).max(axis=2) < cfg.still_threshold
-                self.still = np.where(fg8 > 0, np.where(frame_still & ~near, np.minimum(self.still + 1, 250), 0),
-                                      0).astype(np.uint8)
-                learn = (fg8 == 0) & (avoid == 0)
-                self.bg[learn] += cfg.learn_rate * (img[learn] - self.bg[learn])
-                absorb = self.still >= cfg.absorb_frames
-                self.bg[absorb] = img[absorb]
-                self.still[absorb] = 0
-                newly = (avoid == 0) & ~self.known
-                self.bg[newly] = img[newly]
-                self.known |= avoid == 0
-        self.prev = img
+                fg8[ys[shadow], xs[shadow]] = 0
+            fg8 = cv2.morphologyEx(fg8, cv2.MORPH_OPEN, self._k3)
+            out = self._hand_blobs(fg8, regions)
+            # background upkeep: learn where nothing is; absorb still foreground away from hands
+            near = cv2.dilate(hand, self._k9)
+            _, moving = cv2.threshold(self._chanmax(cv2.absdiff(img8, self.prev)), cfg.still_threshold, 255,
+                                      cv2.THRESH_BINARY)
+            grow = cv2.bitwise_and(fg8, cv2.bitwise_not(cv2.bitwise_or(moving, near)))
+            self.still = np.where(grow > 0, np.minimum(self.still, 250) + 1, 0).astype(np.uint8)
+            learn = cv2.bitwise_and(cv2.bitwise_not(fg8), free)
+            cv2.accumulateWeighted(img, self.bg, cfg.learn_rate, mask=learn)
+            ay, ax = np.nonzero(self.still >= cfg.absorb_frames)
+            if len(ax):
+                self.bg[ay, ax] = img[ay, ax]
+                self.still[ay, ax] = 0
+            ny, nx = np.nonzero(cv2.bitwise_and(free, cv2.bitwise_not(self.known)))
+            if len(nx):
+                self.bg[ny, nx] = img[ny, nx]
+            self.known = cv2.bitwise_or(self.known, free)
+        self.prev = img8
         self.prev_grey = grey
         self.prev_mask = avoid
         return out

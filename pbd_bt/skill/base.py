@@ -21,6 +21,10 @@ Ports are declared on the class, like BT.CPP's ``providedPorts()``::
         ports = (Port("object", str, affordances=("stir",), description="spoon"),
                  Port("turns", int, default=3, minimum=1))
 
+An *output* port (``OutputPort("grasp_pose", list[float])``, BT.CPP ``OutputPort``) is written,
+not read: in a tree its value must be a ``{key}`` reference, and when the job succeeds the skill
+writes the value the world reported (``JobResult.outputs[port]``) to that blackboard entry.
+
 Port types: ``str`` (object names, enums with ``choices``), ``float``, ``int``, ``bool``,
 ``list[float]`` (poses, with allowed ``length``) and ``list[str]``. A string of the form
 ``{key}`` is a blackboard reference, resolved when the skill starts; braces are otherwise not
@@ -128,8 +132,15 @@ class Port:
     minimum: float | None = None
     maximum: float | None = None
     length: tuple[int, ...] = ()
+    output: bool = False
 
     def __post_init__(self) -> None:
+        if self.output and (self.default is not NO_DEFAULT or self.required or self.object_ref
+                            or self.affordances):
+            raise ValueError(f"output port {self.name!r} takes no default, required, object_ref "
+                             f"or affordances")
+        if self.output:
+            object.__setattr__(self, "required", False)
         if not is_valid_key(self.name):
             raise ValueError(f"port name {self.name!r} must match {KEY_PATTERN}")
         object.__setattr__(self, "type", _TYPES[type_name(self.type)])
@@ -149,6 +160,11 @@ class Port:
             if not ok:
                 raise ValueError(f"port {self.name!r}: bad default {self.default!r}: {message}")
             object.__setattr__(self, "default", normalised)
+
+    @property
+    def is_output(self) -> bool:
+        """True for an output port (written to the blackboard when the skill succeeds)."""
+        return self.output
 
     @property
     def has_default(self) -> bool:
@@ -277,6 +293,8 @@ class Port:
         """Plain-data description for ``pbd-bt skills`` (stable key order)."""
         out: dict[str, Any] = {"name": self.name, "type": self.type_name,
                                "required": bool(self.required)}
+        if self.output:
+            out["direction"] = "output"
         if self.has_default:
             out["default"] = list(self.default) if isinstance(self.default, tuple) else self.default
         if self.description:
@@ -296,6 +314,13 @@ class Port:
         if self.affordances:
             out["affordances"] = list(self.affordances)
         return out
+
+
+def OutputPort(name: str, type: Any, description: str = "", *, unit: str = "",
+               length: tuple[int, ...] = ()) -> Port:
+    """An output port (BT.CPP ``OutputPort<T>``): the skill writes it to the ``{key}`` it is
+    given when the job succeeds."""
+    return Port(name, type, description=description, unit=unit, length=length, output=True)
 
 
 #: The ``hand`` port every built-in skill shares.
@@ -353,16 +378,22 @@ class Attempt:
     ticks: int = 0
     params: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
+    outputs: dict[str, Any] = field(default_factory=dict)   # blackboard key -> value written
 
     def to_json(self) -> dict[str, Any]:
-        return {"attempt": self.index, "status": self.status,
+        out = {"attempt": self.index, "status": self.status,
                 "reason": self.reason.value if self.reason else None,
                 "message": self.message, "ticks": self.ticks,
                 "params": {k: list(v) if isinstance(v, tuple) else v for k, v in self.params.items()},
                 "metrics": dict(self.metrics)}
+        if self.outputs:  # only skills with remapped output ports write any
+            out["outputs"] = dict(self.outputs)
+        return out
 
 
-class _PortError(Exception):
+class PortError(Exception):
+    """A port value that cannot be used when the skill starts (typed ``reason``)."""
+
     def __init__(self, reason: FailureReason, message: str):
         super().__init__(message)
         self.reason = reason
@@ -402,9 +433,13 @@ class Skill(py_trees.behaviour.Behaviour):
         self._cancel_reason: tuple[FailureReason, str] | None = None
         self._bb = self.attach_blackboard_client(name=name)
         self._bb.register_key(LAST_FAILURE_KEY, access=py_trees.common.Access.WRITE)
-        for value in self.params.values():
+        ports = self.port_map()
+        for key, value in self.params.items():
             if is_ref(value):
-                self._bb.register_key("/" + ref_key(value), access=py_trees.common.Access.READ)
+                port = ports.get(key)
+                access = (py_trees.common.Access.WRITE if port is not None and port.output
+                          else py_trees.common.Access.READ)
+                self._bb.register_key("/" + ref_key(value), access=access)
 
     # --- class-level metadata --------------------------------------------------------------------
     @classmethod
@@ -441,6 +476,10 @@ class Skill(py_trees.behaviour.Behaviour):
             if isinstance(value, str) and ("{" in value or "}" in value) and not is_ref(value):
                 problems.append(ParamProblem(key, f"malformed blackboard reference {value!r} "
                                                   f"(expected {{key}}, key matching {KEY_PATTERN})"))
+                continue
+            if port.output and not is_ref(value):
+                problems.append(ParamProblem(key, f"output port {key!r} must name a blackboard "
+                                                  f"entry as {{key}}, got {value!r}"))
                 continue
             if is_ref(value):
                 continue
@@ -518,7 +557,7 @@ class Skill(py_trees.behaviour.Behaviour):
         self.job = None
         try:
             params = self.resolve_params()
-        except _PortError as exc:
+        except PortError as exc:
             self._pending = (exc.reason, str(exc))
             return
         attempt.params = dict(params)
@@ -564,6 +603,9 @@ class Skill(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.RUNNING
         self.job = None
         if result.status is JobStatus.SUCCESS:
+            problem = self.write_outputs(getattr(result, "outputs", None) or {})
+            if problem is not None:
+                return self._fail(FailureReason.INTERNAL, problem)
             attempt.status = "success"
             attempt.message = result.message
             self.feedback_message = result.message or "done"
@@ -592,26 +634,50 @@ class Skill(py_trees.behaviour.Behaviour):
         """Called by a decorator (e.g. timeout) just before it cancels this skill."""
         self._cancel_reason = (reason, message)
 
+    def write_outputs(self, outputs: Mapping[str, Any]) -> str | None:
+        """Write the world's outputs to the ``{key}`` each output port is given; a problem text
+        if a remapped output is missing or mistyped (nothing is written then)."""
+        writes = {}
+        for port in self.ports:
+            target = self.params.get(port.name)
+            if not port.output or not is_ref(target):
+                continue
+            if port.name not in outputs:
+                return (f"the world reported no value for output port {port.name!r} "
+                        f"(remapped to {target})")
+            ok, value, message = port.check(outputs[port.name])
+            if not ok:
+                return f"output port {port.name!r}: {message}"
+            writes["/" + ref_key(target)] = list(value) if isinstance(value, tuple) else value
+        for key, value in writes.items():
+            self._bb.set(key, value)
+        if writes and self.attempts:
+            self.attempts[-1].outputs = {k.lstrip("/"): v for k, v in writes.items()}
+        return None
+
     def resolve_params(self) -> dict[str, Any]:
-        """Port values for this attempt: literals, blackboard values, defaults (typed, checked)."""
+        """Port values for this attempt: literals, blackboard values, defaults (typed, checked).
+        Output ports are not part of the job's parameters."""
         out: dict[str, Any] = {}
         for port in self.ports:
+            if port.output:
+                continue
             present, value, source = self._read_port(port)
             if not present:
                 if port.has_default:
                     out[port.name] = port.default
                 elif port.required:
-                    raise _PortError(FailureReason.PRECONDITION,
+                    raise PortError(FailureReason.PRECONDITION,
                                      f"required port {port.name!r} has no value")
                 continue
             ok, normalised, message = port.check(value)
             if not ok:
-                raise _PortError(FailureReason.PRECONDITION,
+                raise PortError(FailureReason.PRECONDITION,
                                  f"port {port.name!r} ({source}): {message}")
             out[port.name] = normalised
         extra = self.check_extra(out)
         if extra:
-            raise _PortError(FailureReason.PRECONDITION,
+            raise PortError(FailureReason.PRECONDITION,
                              "; ".join(f"{p.port}: {p.message}" if p.port else p.message for p in extra))
         return out
 
@@ -626,7 +692,7 @@ class Skill(py_trees.behaviour.Behaviour):
         try:
             return True, self._bb.get(key), f"blackboard {key}"
         except KeyError:
-            raise _PortError(FailureReason.PRECONDITION,
+            raise PortError(FailureReason.PRECONDITION,
                              f"port {port.name!r}: blackboard entry {key} is not set") from None
 
     def _fail(self, reason: FailureReason, message: str) -> py_trees.common.Status:

@@ -1081,7 +1081,7 @@ def _compile_and_run(sequence: Any, scene: Path, scenario: str, seed: int, onto:
     from pbd_bt.tree.compile import compile_actions
     from pbd_bt.errors import PbdBtError
     from pbd_bt.tree.grounding import load_scene_objects
-    from pbd_bt.tree.spec import save_tree
+    from pbd_bt.tree import save_tree
     from pbd_bt.execute.sim.runner import run_tree_file
     tree_path = out_dir / f"{scenario}_seed{seed}.tree.yaml"
     t = time.perf_counter()

@@ -26,7 +26,8 @@ def bench_compile(quick: bool = False) -> dict[str, Any]:
 
     from pbd_bt.tree.compile import compile_actions
     from pbd_bt.knowledge.ontology import Ontology
-    from pbd_bt.tree.spec import check_tree, dumps_tree, loads_tree
+    from pbd_bt.tree.validate import check_tree
+    from pbd_bt.tree.yaml_io import dumps_tree, loads_tree
     reg = default_registry()
     onto = Ontology.load()
     seq = twenty_actions()

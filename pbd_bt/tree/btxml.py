@@ -1,33 +1,34 @@
 """BT.CPP v4 XML for tree specs: export, safe import, and a check with py_trees' own XML parser.
 
-Mapping (``pbd_bt.tree/1`` -> BT.CPP v4)::
+Every node kind names its BT.CPP element (:mod:`pbd_bt.tree.builtin_kinds`)::
 
-    sequence                 <Sequence name=..>
-    selector                 <Fallback name=..>
-    parallel                 <Parallel name=.. success_count="-1"|"1" failure_count="1">
-                             (success_on_all -> -1 = all children, success_on_one -> 1)
-    retry num_failures=N     <RetryUntilSuccessful name=.. num_attempts="N">
-    timeout seconds=S        <Timeout name=.. msec="S*1000">
-    inverter                 <Inverter name=..>
+    sequence / selector      <Sequence> / <Fallback>
+    reactive_sequence / _selector   <ReactiveSequence> / <ReactiveFallback>
+    parallel                 <Parallel success_count="-1"|"1" failure_count="1">
+    retry num_failures=N     <RetryUntilSuccessful num_attempts="N">
+    timeout seconds=S        <Timeout msec="S*1000">
+    inverter, force_success, force_failure, keep_running_until_failure
+                             <Inverter>, <ForceSuccess>, <ForceFailure>, <KeepRunningUntilFailure>
     skill: grasp             <grasp name=.. object=".." hand=".."/>   (import also reads
                              <Action ID="grasp" .../>)
     subtree: X, remap        <SubTree ID="X" name=.. key="value" _autoremap="true"/>
     root / subtrees:         <BehaviorTree ID=name> ... ; main_tree_to_execute = tree name
-    name, description, scene, objects, blackboard
-                             <PbdBtMetadata> (a pbd-bt element: BT.CPP and py_trees ignore it)
-    provenance               _source, _activity, _action, _action_index, _frames="s;e",
-                             _confidence, _constraints="C1;C3", _note,
-                             _substitutions="port|original|chosen|reason;..."
-                             (BT.CPP keeps attributes starting with '_' as non-port attributes;
-                             '%', ';', '|', '{', '}' inside them are %-escaped)
+    blackboard: k: v         <Script code="k:=v"/> nodes first in the main tree, inside a
+                             <Sequence name="blackboard_init"> around the root (strings
+                             'quoted'; lists as 'a;b;c', which BT.CPP converts for the port)
 
-Port values are written as BT.CPP strings: floats with ``repr``, booleans ``true``/``false``,
-lists ``a;b;c``, ``{key}`` references unchanged. A ``<TreeNodesModel>`` declares every skill used
-(``<Action ID=..>`` with typed ``<input_port>``s) and every subtree's keys, so Groot2 can open the
-file. ``to_xml`` then ``from_xml`` gives back an equal spec. What is lost when the file goes
-through another tool: Groot2 or BT.CPP rewrite files without ``<PbdBtMetadata>`` (then the
-blackboard, objects, scene and description are gone and the name comes from the main tree ID),
-and YAML comments never reach the XML.
+The file uses only elements and attributes BT.CPP 4.10 knows and passes the XSD that BT.CPP's
+``writeTreeXSD`` generates for a factory with the skills registered. What pbd-bt keeps besides
+(tree scene and description, declared objects, blackboard value types, node provenance) lives in
+XML comments (``<!-- pbd-bt ... -->``), which BT.CPP and Groot2 ignore: a file re-saved by Groot2
+loses them and still reads back into a runnable, equivalent tree. A ``<TreeNodesModel>``
+declares every skill used (``<Action ID=..>`` with typed ``<input_port>`` / ``<output_port>``).
+``to_xml`` then ``from_xml`` gives back an equal spec.
+
+Import reads the elements of the registered node kinds, ``<Action ID=..>``, skills by name and
+``<Script>`` / ``<SetBlackboard>`` assignments of literals at the start of the main tree (as
+initial blackboard values); any other element is rejected with its line, naming what pbd-bt
+could read instead. Older files with a ``<PbdBtMetadata>`` element are still read.
 
 Semantics that differ between executors: pbd-bt subtrees share the caller's blackboard, which
 BT.CPP gets from ``_autoremap="true"``; py_trees' parser instead scopes keys that a ``<SubTree>``
@@ -36,41 +37,56 @@ does not remap to the subtree's name. Keys that *are* remapped behave the same e
 Importing untrusted XML: DOCTYPE declarations (and so entities) are rejected, nothing external is
 fetched; errors carry the XML line.
 
-"py_trees 2.6's own XML parser": py_trees 2.6 ships an experimental BT.CPP-style parser,
-``py_trees.parsers.behaviour_tree_xml.parse_behaviour_tree_xml``, which builds nodes from
-``PortsMixin`` classes. :func:`parse_with_py_trees` feeds an exported file to it, with port-typed
-adapters of our skills and of the BT.CPP decorators it lacks (RetryUntilSuccessful, Timeout with
-``msec``, Parallel with success/failure counts); the result runs on any World.
+:func:`parse_with_py_trees` feeds an exported file to py_trees 2.6's own experimental BT.CPP-style
+parser (``py_trees.parsers.behaviour_tree_xml``) with port-typed adapters of our skills and of
+the BT.CPP decorators it lacks; the result runs on any World.
 """
 
 from __future__ import annotations
 
+import decimal
 import functools
 import re
 import xml.parsers.expat
 from pathlib import Path
 from typing import Any
 
-from pbd_bt.skill.base import Skill, _PortError
-
 from pbd_bt.errors import InputError, ValidationError
-from pbd_bt.fileio import write_text_atomic
-from pbd_bt.tree.spec import (COMPOSITES, FORMAT, Inverter, Parallel, Provenance, Retry, Selector, Sequence,
-                    SkillNode, Substitution, SubtreeRef, Timeout, TreeSpec, TreeValidationError,
-                    _Ctx, _registry, _Validator, check_tree, normalise_tree, skills_used,
-                    _keys_used)
 from pbd_bt.execute.world import FailureReason
+from pbd_bt.fileio import write_text_atomic
+from pbd_bt.skill.base import PortError, Skill, is_ref, ref_key
+from pbd_bt.tree.decorators import TickTimeout
+from pbd_bt.tree.kinds import KindRegistry, default_kinds
+from pbd_bt.tree.problems import ProblemLog, TreeValidationError
+from pbd_bt.tree.spec import (FORMAT, PROVENANCE_KEYS, Provenance, Sequence, Substitution,
+                              TreeSpec, children_of, expanded_nodes, iter_nodes, skills_used)
+from pbd_bt.tree.validate import TreeValidator, check_tree, default_skills, normalise_tree
 
-METADATA_TAG = "PbdBtMetadata"
-_PROV_FIELDS = ("source", "activity", "action", "action_index", "frames", "confidence",
-                "constraints", "substitutions", "note")
+METADATA_TAG = "PbdBtMetadata"        # the element of older exports (read, no longer written)
+COMMENT_MARK = "pbd-bt"
+INIT_NAME = "blackboard_init"
 _ESCAPE_RE = re.compile(r"[%;|{}]")
+_COMMENT_ESCAPE_RE = re.compile(r'[%;|{}"\-\n\r\t]')
+_PAIR_RE = re.compile(r'([A-Za-z_][A-Za-z0-9_]*)="([^"]*)"')
 MAX_XML_BYTES = 8 * 1024 * 1024
 MAX_XML_DEPTH = 200
+#: Element names BT.CPP 4.10 registers itself (builtin nodes), plus the file structure.
+BTCPP_BUILTIN_NODES = frozenset({
+    "AlwaysFailure", "AlwaysSuccess", "Delay", "Fallback", "ForceFailure", "ForceSuccess",
+    "IfThenElse", "Inverter", "KeepRunningUntilFailure", "LoopBool", "LoopDouble", "LoopInt",
+    "LoopString", "Parallel", "ParallelAll", "Precondition", "ReactiveFallback",
+    "ReactiveSequence", "Repeat", "RetryUntilSuccessful", "RunOnce", "Script", "ScriptCondition",
+    "Sequence", "SequenceWithMemory", "SetBlackboard", "SkipUnlessUpdated", "Sleep", "SubTree",
+    "Switch2", "Switch3", "Switch4", "Switch5", "Switch6", "Timeout", "UnsetBlackboard",
+    "WaitValueUpdate", "WasEntryUpdated", "WhileDoElse", "EntryUpdated",
+})
+BTCPP_FILE_ELEMENTS = frozenset({"root", "BehaviorTree", "TreeNodesModel", "include", "Action",
+                                 "Condition", "Control", "Decorator", "input_port", "output_port",
+                                 "inout_port", "description", "SubTree"})
 
 
 # ================================================================================================
-# Export
+# Text helpers
 # ================================================================================================
 
 def _esc_attr(value: str) -> str:
@@ -88,34 +104,67 @@ def _pct(text: str) -> str:
     return _ESCAPE_RE.sub(lambda m: f"%{ord(m.group(0)):02X}", text)
 
 
+def _cpct(text: str) -> str:
+    """%-escape for a value inside a comment (no '--', no quotes, one line)."""
+    return _COMMENT_ESCAPE_RE.sub(lambda m: f"%{ord(m.group(0)):02X}", text)
+
+
 def _unpct(text: str) -> str:
     return re.sub(r"%([0-9A-Fa-f]{2})", lambda m: chr(int(m.group(1), 16)), text)
 
 
-def _prov_attrs(prov: Provenance | None) -> list[tuple[str, str]]:
+def decimal_text(value: float) -> str:
+    """A float as an XSD ``xs:decimal`` (no exponent) that reads back to the same float."""
+    text = format(decimal.Decimal(repr(float(value))), "f")
+    return text if "." in text else text + ".0"
+
+
+def port_text(port: Any, value: Any) -> str:
+    """A port value as a BT.CPP attribute (floats without exponent, for the XSD)."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return decimal_text(value)
+    if isinstance(value, (list, tuple)) and port.type_name == "list[float]":
+        return ";".join(decimal_text(float(v)) for v in value)
+    return port.to_text(value)
+
+
+def _comment(record: str, pairs: list[tuple[str, str]]) -> str:
+    """``record key="value" ...``; values are already escaped (:func:`_cpct`)."""
+    return f"{record} " + " ".join(f'{k}="{v}"' for k, v in pairs)
+
+
+def _prov_pairs(prov: Provenance | None) -> list[tuple[str, str]]:
     if prov is None:
         return []
     out = []
-    for key in _PROV_FIELDS:
+    for key in PROVENANCE_KEYS:
         value = getattr(prov, key)
         if value is None or value == ():
             continue
         if key == "frames":
             text = f"{value[0]};{value[1]}"
         elif key == "constraints":
-            text = ";".join(_pct(c) for c in value)
+            text = ";".join(_cpct(c) for c in value)
         elif key == "substitutions":
-            text = ";".join("|".join(_pct(getattr(s, f)) for f in ("port", "original", "chosen",
-                                                                    "reason")) for s in value)
+            text = ";".join("|".join(_cpct(getattr(s, f)) for f in ("port", "original", "chosen",
+                                                                     "reason")) for s in value)
         elif key == "confidence":
             text = repr(float(value))
         elif key == "action_index":
             text = str(value)
         else:
-            text = _pct(value)
-        out.append((f"_{key}", text))
+            text = _cpct(value)
+        out.append((key, text))
     return out
 
+
+# ================================================================================================
+# Export
+# ================================================================================================
 
 def _element(tag: str, attrs: list[tuple[str, str]], indent: int, children: list[str] | None = None
              ) -> list[str]:
@@ -126,105 +175,142 @@ def _element(tag: str, attrs: list[tuple[str, str]], indent: int, children: list
     return [head + ">"] + children + [f"{pad}</{tag}>"]
 
 
-def _node_xml(node: Any, registry: Any, indent: int) -> list[str]:
-    attrs: list[tuple[str, str]] = [("name", node.name)]
-    if isinstance(node, SkillNode):
-        cls = registry.get(node.skill)
-        ports = cls.port_map()
-        order = [p.name for p in cls.ports if p.name in node.params]
-        attrs += [(k, ports[k].to_text(node.params[k])) for k in order]
-        return _element(node.skill, attrs + _prov_attrs(node.provenance), indent)
-    if isinstance(node, SubtreeRef):
-        attrs = [("ID", node.subtree)] + attrs + list(node.remap.items()) + [("_autoremap", "true")]
-        return _element("SubTree", attrs + _prov_attrs(node.provenance), indent)
-    if isinstance(node, Parallel):
-        tag = "Parallel"
-        attrs += [("success_count", "-1" if node.policy == "success_on_all" else "1"),
-                  ("failure_count", "1")]
-    elif isinstance(node, Sequence):
-        tag = "Sequence"
-    elif isinstance(node, Selector):
-        tag = "Fallback"
-    elif isinstance(node, Retry):
-        tag = "RetryUntilSuccessful"
-        attrs.append(("num_attempts", str(node.num_failures)))
-    elif isinstance(node, Timeout):
-        tag = "Timeout"
-        attrs.append(("msec", str(int(round(node.seconds * 1000)))))
-    elif isinstance(node, Inverter):
-        tag = "Inverter"
-    else:  # pragma: no cover - validated before
-        raise TypeError(f"not a tree node: {node!r}")
-    kids = node.children if isinstance(node, COMPOSITES) else (node.child,)
-    children: list[str] = []
-    for child in kids:
-        children += _node_xml(child, registry, indent + 1)
-    return _element(tag, attrs + _prov_attrs(node.provenance), indent, children)
+class XmlWriter:
+    """What node kinds use to write themselves (NodeKind.xml_element): ``registry`` (skills),
+    ``port_text(port, value)``."""
+
+    def __init__(self, registry: Any, kinds: KindRegistry):
+        self.registry, self.kinds = registry, kinds
+
+    port_text = staticmethod(port_text)
+
+    def node(self, node: Any, indent: int) -> list[str]:
+        kind = self.kinds.of(node)
+        assert kind is not None  # validated before
+        tag, attrs = kind.xml_element(node, self)
+        children: list[str] = []
+        for child in children_of(node):
+            children += self.node(child, indent + 1)
+        out = []
+        if node.provenance is not None and not node.provenance.is_empty():
+            out.append("  " * indent + f"<!-- {COMMENT_MARK} "
+                       + _comment("provenance", _prov_pairs(node.provenance)) + " -->")
+        return out + _element(tag, attrs, indent, children)
 
 
-def _bb_type(value: Any) -> tuple[str, str]:
+def _bb_type(value: Any) -> str:
     if isinstance(value, bool):
-        return "bool", "true" if value else "false"
+        return "bool"
     if isinstance(value, int):
-        return "int", str(value)
+        return "int"
     if isinstance(value, float):
-        return "float", repr(value)
+        return "float"
     if isinstance(value, str):
-        return "str", value
-    if all(isinstance(v, str) for v in value) and value:
-        return "list[str]", ";".join(_pct(v) for v in value)
-    return "list[number]", ";".join(repr(v) if isinstance(v, float) else str(v) for v in value)
+        return "str"
+    if value and all(isinstance(v, str) for v in value):
+        return "list[str]"
+    return "list[number]"
 
 
-def to_xml(spec: TreeSpec, registry: Any = None) -> str:
+def _script_literal(value: Any) -> str | None:
+    """BT.CPP script literal for a blackboard value (None: needs SetBlackboard)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return decimal_text(value)
+    if isinstance(value, tuple):
+        value = ";".join(decimal_text(v) if isinstance(v, float) else _pct(str(v))
+                         for v in value)
+    return None if "'" in value else f"'{value}'"
+
+
+def _init_nodes(spec: TreeSpec, indent: int) -> list[str]:
+    lines: list[str] = []
+    for key, value in spec.blackboard.items():
+        literal = _script_literal(value)
+        if literal is not None:
+            lines += _element("Script", [("name", f"set_{key}"), ("code", f"{key}:={literal}")],
+                              indent)
+        else:
+            lines += _element("SetBlackboard", [("name", f"set_{key}"), ("output_key", key),
+                                                ("value", value)], indent)
+    return lines
+
+
+def to_xml(spec: TreeSpec, registry: Any = None, *, kinds: KindRegistry | None = None) -> str:
     """BT.CPP v4 XML text for ``spec`` (validated first)."""
-    registry = _registry(registry)
-    check_tree(spec, registry)
-    spec = normalise_tree(spec, registry)
+    registry = default_skills(registry)
+    kinds = kinds or default_kinds()
+    check_tree(spec, registry, kinds=kinds)
+    spec = normalise_tree(spec, registry, kinds)
+    writer = XmlWriter(registry, kinds)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f"<root BTCPP_format=\"4\" main_tree_to_execute={_esc_attr(spec.name)}>"]
-    meta_attrs = [("format", FORMAT), ("name", spec.name)]
+    meta = [f"  <!-- {COMMENT_MARK} metadata (optional: BT.CPP and Groot2 ignore comments)"]
+    tree_pairs = [("format", FORMAT), ("name", _cpct(spec.name))]
     if spec.scene is not None:
-        meta_attrs.append(("scene", spec.scene))
+        tree_pairs.append(("scene", _cpct(spec.scene)))
     if spec.description is not None:
-        meta_attrs.append(("description", spec.description))
-    meta_children: list[str] = []
+        tree_pairs.append(("description", _cpct(spec.description)))
+    meta.append("       " + _comment("tree", tree_pairs))
     for obj, cls_name in spec.objects.items():
-        meta_children += _element("Object", [("name", obj), ("class", cls_name)], 2)
+        meta.append("       " + _comment("object", [("name", _cpct(obj)),
+                                                    ("class", _cpct(cls_name))]))
     for key, value in spec.blackboard.items():
-        kind, text = _bb_type(value)
-        meta_children += _element("Entry", [("key", key), ("type", kind), ("value", text)], 2)
-    lines += _element(METADATA_TAG, meta_attrs, 1, meta_children)
-    lines += _element("BehaviorTree", [("ID", spec.name)], 1, _node_xml(spec.root, registry, 2))
+        meta.append("       " + _comment("blackboard", [("key", key), ("type", _bb_type(value))]))
+    lines += meta + ["  -->"]
+    main = writer.node(spec.root, 3 if spec.blackboard else 2)
+    if spec.blackboard:
+        used = {n.name for _, n, _ in expanded_nodes(spec)}
+        init_name, k = INIT_NAME, 1
+        while init_name in used:
+            init_name, k = f"{INIT_NAME}_{k}", k + 1
+        main = _element("Sequence", [("name", init_name)], 2, _init_nodes(spec, 3) + main)
+    lines += _element("BehaviorTree", [("ID", spec.name)], 1, main)
     for name, body in spec.subtrees.items():
-        lines += _element("BehaviorTree", [("ID", name)], 1, _node_xml(body, registry, 2))
+        lines += _element("BehaviorTree", [("ID", name)], 1, writer.node(body, 2))
     model: list[str] = []
     for skill in skills_used(spec):
-        cls = registry.get(skill)
-        ports = []
-        for port in cls.ports:
-            attrs = [("name", port.name), ("type", port.btcpp_type)]
-            if port.has_default:
-                attrs.append(("default", port.to_text(port.default)))
-            description = port.description
-            if port.affordances:
-                description += f" (affordances: {', '.join(port.affordances)})"
-            if port.unit:
-                description += f" [{port.unit}]"
-            pad = "  " * 3
-            head = pad + "<input_port" + "".join(f" {k}={_esc_attr(v)}" for k, v in attrs)
-            ports.append(f"{head}>{_esc_text(description)}</input_port>" if description
-                         else head + "/>")
-        model += _element("Action", [("ID", skill)], 2, ports)
-    cache: dict[str, set[str]] = {}
-    for name in spec.subtrees:
-        keys = sorted(_keys_used(spec, name, cache, set()))
-        model += _element("SubTree", [("ID", name)], 2,
-                          [f"{'  ' * 3}<input_port name={_esc_attr(k)} type=\"std::string\"/>"
-                           for k in keys])
+        model += _element("Action", [("ID", skill)], 2, _port_models(registry.get(skill)))
+    for kind in _plugin_kinds_used(spec, kinds):
+        ports = [f"{'  ' * 3}<input_port name={_esc_attr(o.xml_name)} type=\"std::string\"/>"
+                 for o in kind.options]
+        model += _element(kind.btcpp_type or "Decorator", [("ID", kind.xml_tag or kind.key)], 2,
+                          ports)
     lines += _element("TreeNodesModel", [], 1, model)
     lines.append("</root>")
     return "\n".join(lines) + "\n"
+
+
+def _port_models(cls: type[Skill]) -> list[str]:
+    ports = []
+    for port in cls.ports:
+        attrs = [("name", port.name), ("type", port.btcpp_type)]
+        if port.has_default:
+            attrs.append(("default", port_text(port, port.default)))
+        description = port.description
+        if port.affordances:
+            description += f" (affordances: {', '.join(port.affordances)})"
+        if port.unit:
+            description += f" [{port.unit}]"
+        tag = "output_port" if port.output else "input_port"
+        head = "  " * 3 + f"<{tag}" + "".join(f" {k}={_esc_attr(v)}" for k, v in attrs)
+        ports.append(f"{head}>{_esc_text(description)}</{tag}>" if description else head + "/>")
+    return ports
+
+
+def _plugin_kinds_used(spec: TreeSpec, kinds: KindRegistry) -> list[Any]:
+    """Kinds in ``spec`` whose element BT.CPP does not ship (they need a TreeNodesModel entry)."""
+    seen: dict[str, Any] = {}
+    roots = [spec.root, *spec.subtrees.values()]
+    for root in roots:
+        for node in iter_nodes(root):
+            kind = kinds.of(node)
+            if kind is not None and kind.xml_tag and kind.xml_tag not in BTCPP_BUILTIN_NODES:
+                seen.setdefault(kind.key, kind)
+    return list(seen.values())
 
 
 def save_xml(spec: TreeSpec, path: str | Path, registry: Any = None) -> None:
@@ -237,21 +323,25 @@ def save_xml(spec: TreeSpec, path: str | Path, registry: Any = None) -> None:
 # ================================================================================================
 
 class XElem:
-    """A parsed XML element: ``tag``, ordered ``attrib``, ``children``, source ``line``."""
+    """A parsed XML element: ``tag``, ordered ``attrib``, ``children``, source ``line``, and the
+    ``comments`` (text, line) just before it."""
 
-    __slots__ = ("tag", "attrib", "children", "line")
+    __slots__ = ("tag", "attrib", "children", "line", "comments")
 
     def __init__(self, tag: str, attrib: dict[str, str], line: int):
         self.tag, self.attrib, self.children, self.line = tag, attrib, [], line
+        self.comments: list[tuple[str, int]] = []
 
 
 def parse_xml_safely(text: str | bytes, path: str | None = None) -> XElem:
-    """Parse XML into :class:`XElem` s; rejects DOCTYPE/entities; ValidationError with line."""
+    """Parse XML into :class:`XElem` s; rejects DOCTYPE/entities; ValidationError with line.
+    Comments are attached to the element that follows them (``XElem.comments``)."""
     parser = xml.parsers.expat.ParserCreate()
     parser.SetParamEntityParsing(xml.parsers.expat.XML_PARAM_ENTITY_PARSING_NEVER)
     parser.ordered_attributes = True
     stack: list[XElem] = []
     roots: list[XElem] = []
+    pending: list[tuple[str, int]] = []
 
     class _Reject(Exception):
         pass
@@ -266,6 +356,8 @@ def parse_xml_safely(text: str | bytes, path: str | None = None) -> XElem:
         if len(stack) >= MAX_XML_DEPTH:
             raise _Reject("XML nested too deep")
         elem = XElem(tag, dict(zip(attrs[::2], attrs[1::2])), parser.CurrentLineNumber)
+        elem.comments = pending[:]
+        pending.clear()
         if stack:
             stack[-1].children.append(elem)
         else:
@@ -273,7 +365,12 @@ def parse_xml_safely(text: str | bytes, path: str | None = None) -> XElem:
         stack.append(elem)
 
     def end(_tag: str) -> None:
+        pending.clear()
         stack.pop()
+
+    def comment(data: str) -> None:
+        if len(pending) < 64:
+            pending.append((data, parser.CurrentLineNumber))
 
     parser.StartDoctypeDeclHandler = doctype
     parser.EntityDeclHandler = entity
@@ -281,6 +378,7 @@ def parse_xml_safely(text: str | bytes, path: str | None = None) -> XElem:
     parser.ExternalEntityRefHandler = lambda *a: False
     parser.StartElementHandler = start
     parser.EndElementHandler = end
+    parser.CommentHandler = comment
     try:
         if isinstance(text, str):
             parser.Parse(text.encode("utf-8"), True)
@@ -296,22 +394,66 @@ def parse_xml_safely(text: str | bytes, path: str | None = None) -> XElem:
     return roots[0]
 
 
+def _records(comments: list[tuple[str, int]]) -> list[tuple[str, dict[str, str], int]]:
+    """``(record, {key: value}, line)`` from ``pbd-bt`` comments (other comments are ignored)."""
+    out = []
+    for text, line in comments:
+        body = text.strip()
+        if not body.startswith(COMMENT_MARK + " "):
+            continue
+        for i, row in enumerate(body[len(COMMENT_MARK) + 1:].splitlines()):
+            row = row.strip()
+            record, _, rest = row.partition(" ")
+            if record == "metadata":
+                continue
+            out.append((record, dict(_PAIR_RE.findall(rest)), line + i))  # values %-escaped
+    return out
+
+
 # ================================================================================================
 # Import
 # ================================================================================================
 
-_BUILTIN_TAGS = {"Sequence", "Fallback", "Parallel", "RetryUntilSuccessful", "Timeout", "Inverter",
-                 "SubTree", "Action"}
+_SCRIPT_RE = re.compile(r"^\s*([A-Za-z][A-Za-z0-9_]*)\s*:=\s*(.*?)\s*$", re.S)
 
 
-class _XmlReader:
-    def __init__(self, registry: Any, ctx: _Ctx):
-        self.registry, self.ctx = registry, ctx
+def _script_value(text: str) -> Any:
+    """A BT.CPP script literal: 'text', true/false, an integer or a number; ValueError else."""
+    if len(text) >= 2 and text[0] == text[-1] == "'":
+        return text[1:-1]
+    if text in ("true", "false"):
+        return text == "true"
+    if re.fullmatch(r"[+-]?\d+", text):
+        return int(text)
+    if re.fullmatch(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", text):
+        return float(text)
+    raise ValueError(f"{text!r} is not a literal ('text', true, false or a number)")
+
+
+def _split_script(code: str) -> list[str]:
+    parts, current, quoted = [], "", False
+    for ch in code:
+        if ch == "'":
+            quoted = not quoted
+        if ch == ";" and not quoted:
+            parts.append(current)
+            current = ""
+        else:
+            current += ch
+    parts.append(current)
+    return [p for p in parts if p.strip()]
+
+
+class XmlReader:
+    """Reads BT.CPP elements into spec nodes; node kinds call back into it (NodeKind.read_xml)."""
+
+    def __init__(self, registry: Any, problems: ProblemLog, kinds: KindRegistry):
+        self.registry, self.problems, self.kinds = registry, problems, kinds
         self.used_names: set[str] = set()
         self.counter = 0
 
     def err(self, elem: XElem, message: str) -> None:
-        self.ctx.error(None, message, line=elem.line)
+        self.problems.error(None, message, line=elem.line)
 
     def name_of(self, elem: XElem, fallback: str) -> str:
         name = elem.attrib.get("name")
@@ -325,9 +467,18 @@ class _XmlReader:
         return name
 
     def provenance(self, elem: XElem, attrs: dict[str, str]) -> Provenance | None:
+        """From a ``pbd-bt provenance`` comment before the element, or (older files) from
+        ``_source``-style attributes."""
+        texts: dict[str, str] = {}
+        for record, pairs, _ in _records(elem.comments):
+            if record == "provenance":
+                texts.update(pairs)
+        for key in PROVENANCE_KEYS:
+            if f"_{key}" in attrs:
+                texts[key] = attrs.pop(f"_{key}")
         values: dict[str, Any] = {}
-        for key in _PROV_FIELDS:
-            text = attrs.pop(f"_{key}", None)
+        for key in PROVENANCE_KEYS:
+            text = texts.get(key)
             if text is None:
                 continue
             try:
@@ -351,147 +502,146 @@ class _XmlReader:
                 else:
                     values[key] = _unpct(text)
             except ValueError as exc:
-                self.err(elem, f"bad _{key}={text!r}: {exc}")
+                self.err(elem, f"bad provenance {key}={text!r}: {exc}")
         return Provenance(**values) if values else None
 
     def node(self, elem: XElem, path: str, depth: int) -> Any:
-        self.ctx.lines[path] = elem.line
-        tag = elem.tag
-        attrs = dict(elem.attrib)
-        skill = None
-        if tag == "Action":
-            skill = attrs.pop("ID", None)
-            if skill is None:
-                self.err(elem, "<Action> needs an ID")
-                return None
-        elif tag not in _BUILTIN_TAGS:
-            skill = tag
-        if skill is not None:
-            if skill not in self.registry:
-                known = ", ".join(self.registry.names()) or "none"
-                self.err(elem, f"unknown node <{tag}>: not a supported BT.CPP node nor a "
-                               f"registered skill (skills: {known})")
-                return None
-            if elem.children:
-                self.err(elem, f"skill <{tag}> must not have children")
-            name = self.name_of(elem, skill)
-            attrs.pop("name", None)
-            prov = self.provenance(elem, attrs)
-            ports = self.registry.get(skill).port_map()
-            params: dict[str, Any] = {}
-            for key, text in attrs.items():
-                self.ctx.lines[f"{path}.params.{key}"] = elem.line
-                port = ports.get(key)
-                if port is None:
-                    if key.startswith("_"):
-                        self.err(elem, f"unsupported attribute {key!r} on <{tag}>")
-                    else:
-                        params[key] = text  # the validator reports the unknown port
-                    continue
-                try:
-                    params[key] = port.from_text(text)
-                except ValueError as exc:
-                    self.err(elem, f"{skill} {name!r}: port {key}={text!r}: cannot read as "
-                                   f"{port.type_name} ({exc})")
-            return SkillNode(name, skill, params, prov)
-        name = self.name_of(elem, tag)
-        attrs.pop("name", None)
-        prov = self.provenance(elem, attrs)
-        if tag == "SubTree":
-            subtree = attrs.pop("ID", None)
-            auto = attrs.pop("_autoremap", "true")
-            if auto.strip().lower() not in ("true", "1"):
-                self.err(elem, "only <SubTree _autoremap=\"true\"> is supported (pbd-bt subtrees "
-                               "share the caller's blackboard)")
-            for key in list(attrs):
-                self.ctx.lines[f"{path}.remap.{key}"] = elem.line
-                if key.startswith("_"):
-                    self.err(elem, f"unsupported attribute {key!r} on <SubTree>")
-                    attrs.pop(key)
-            if elem.children:
-                self.err(elem, "<SubTree> must not have children")
-            if subtree is None:
-                self.err(elem, "<SubTree> needs an ID")
-                return None
-            return SubtreeRef(name, subtree, attrs, prov)
+        self.problems.lines[path] = elem.line
         if depth > MAX_XML_DEPTH:
             self.err(elem, "tree nested too deep")
             return None
-        options: dict[str, str] = {}
-        allowed = {"Parallel": ("success_count", "failure_count"),
-                   "RetryUntilSuccessful": ("num_attempts",), "Timeout": ("msec",)}.get(tag, ())
-        for key in list(attrs):
-            if key in allowed:
-                options[key] = attrs.pop(key)
+        tag = elem.tag
+        kind = self.kinds.for_tag(tag)
+        if kind is None and tag in self.registry:
+            kind = self.kinds.get("skill")
+        if kind is None:
+            self.reject(elem)
+            return None
+        attrs = dict(elem.attrib)
+        name = self.name_of(elem, attrs.get("ID", tag) if tag == "Action" else tag)
+        attrs.pop("name", None)
+        prov = self.provenance(elem, attrs)
+        return kind.read_xml(self, elem, attrs, path, depth, name, prov)
+
+    def reject(self, elem: XElem) -> None:
+        tag = elem.tag
+        readable = sorted({k.xml_tag for k in self.kinds if k.xml_tag})
+        if tag in ("Script", "SetBlackboard"):
+            self.err(elem, f"<{tag}> is read only as an initial blackboard value: a literal "
+                           f"assignment among the first children of the main tree's root "
+                           f"<Sequence>")
+        elif tag in BTCPP_BUILTIN_NODES:
+            self.err(elem, f"BT.CPP node <{tag}> has no pbd-bt node kind (pbd-bt reads "
+                           f"{', '.join(readable)}, <Action>, skills by name, and leading "
+                           f"<Script>/<SetBlackboard>; a plugin can add a kind through the "
+                           f"entry-point group pbd_bt.node_kinds)")
+        else:
+            known = ", ".join(self.registry.names()) or "none"
+            self.err(elem, f"unknown node <{tag}>: not a supported BT.CPP node nor a registered "
+                           f"skill (skills: {known})")
+
+    # ---- blackboard initial values --------------------------------------------------------------
+    def initial_values(self, elem: XElem) -> tuple[dict[str, Any], XElem | None]:
+        """Hoist leading Script/SetBlackboard children of the main root Sequence: returns the
+        values and the element to read as the root (the Sequence, or its only other child when
+        it is the ``blackboard_init`` wrapper the exporter writes)."""
+        if elem.tag not in ("Sequence", "SequenceWithMemory"):
+            return {}, elem
+        values: dict[str, Any] = {}
+        n = 0
+        for child in elem.children:
+            if child.tag == "Script":
+                self.read_script(child, values)
+            elif child.tag == "SetBlackboard":
+                self.read_set_blackboard(child, values)
             else:
-                self.err(elem, f"unsupported attribute {key!r} on <{tag}>")
-        kids = []
-        kind = {"Sequence": "sequence", "Fallback": "selector", "Parallel": "parallel",
-                "RetryUntilSuccessful": "retry", "Timeout": "timeout", "Inverter": "inverter"}[tag]
-        for i, child_elem in enumerate(elem.children):
-            child_path = f"{path}.{kind}[{i}]" if tag in ("Sequence", "Fallback", "Parallel") \
-                else f"{path}.{kind}"
-            child = self.node(child_elem, child_path, depth + 1)
-            if child is not None:
-                kids.append(child)
-            elif tag in ("Sequence", "Fallback", "Parallel"):
-                self.ctx.incomplete.add(path)
-        if tag in ("Sequence", "Fallback", "Parallel"):
-            if tag == "Sequence":
-                return Sequence(name, tuple(kids), prov)
-            if tag == "Fallback":
-                return Selector(name, tuple(kids), prov)
-            policy = self.parallel_policy(elem, options, len(elem.children))
-            return Parallel(name, tuple(kids), policy, prov)
-        if len(elem.children) != 1:
-            self.err(elem, f"<{tag}> must have exactly one child, found {len(elem.children)}")
-            return None
-        if not kids:
-            return None
-        child = kids[0]
-        if tag == "Inverter":
-            return Inverter(name, child, prov)
-        if tag == "RetryUntilSuccessful":
-            value = self.int_option(elem, options, "num_attempts", None)
-            if value is not None and value < 1:
-                self.err(elem, f"num_attempts={value} is not supported (use >= 1)")
-            return Retry(name, child, value, prov)
-        value = self.int_option(elem, options, "msec", None)
-        return Timeout(name, child, None if value is None else value / 1000.0, prov)
+                break
+            self.problems.lines.setdefault(f"blackboard.{next(reversed(values), '')}", child.line)
+            n += 1
+        if n == 0:
+            return {}, elem
+        rest = elem.children[n:]
+        if re.fullmatch(INIT_NAME + r"(_\d+)?", elem.attrib.get("name", "")) and len(rest) == 1 \
+                and elem.tag == "Sequence":
+            return values, rest[0]
+        trimmed = XElem(elem.tag, dict(elem.attrib), elem.line)
+        trimmed.children, trimmed.comments = rest, elem.comments
+        return values, trimmed
 
-    def int_option(self, elem: XElem, options: dict[str, str], key: str, default: Any) -> Any:
-        if key not in options:
-            if default is None:
-                self.err(elem, f"<{elem.tag}> needs {key}")
-            return default
+    def read_script(self, elem: XElem, values: dict[str, Any]) -> None:
+        attrs = {k: v for k, v in elem.attrib.items() if k != "name"}
+        code = attrs.pop("code", None)
+        if code is None or attrs or elem.children:
+            self.err(elem, "<Script> needs exactly a code attribute (and an optional name)")
+            return
+        for part in _split_script(code):
+            match = _SCRIPT_RE.match(part)
+            if match is None:
+                self.err(elem, f"Script code {part.strip()!r} is not an assignment key:=literal "
+                               f"(pbd-bt reads Script only as initial blackboard values)")
+                continue
+            try:
+                values[match.group(1)] = _script_value(match.group(2))
+            except ValueError as exc:
+                self.err(elem, f"Script {match.group(1)}: {exc}")
+
+    def read_set_blackboard(self, elem: XElem, values: dict[str, Any]) -> None:
+        attrs = {k: v for k, v in elem.attrib.items() if k != "name"}
+        key, value = attrs.pop("output_key", None), attrs.pop("value", None)
+        if key is None or value is None or attrs or elem.children:
+            self.err(elem, "<SetBlackboard> needs exactly output_key and value")
+            return
+        if is_ref(key):
+            key = ref_key(key)
+        if is_ref(value):
+            self.err(elem, f"SetBlackboard value {value!r}: copying entries is not an initial "
+                           f"value pbd-bt can read (give a literal)")
+            return
+        values[key] = value
+
+
+def _typed_blackboard(spec_values: dict[str, Any], types: dict[str, str], spec: TreeSpec,
+                      registry: Any) -> dict[str, Any]:
+    """Give blackboard values read from Script text the type the file declared or, failing that,
+    the type of the ports that read them (lists arrive as 'a;b;c')."""
+    readers: dict[str, Any] = {}
+    for _, node, params in expanded_nodes(spec):
+        skill = getattr(node, "skill", None)
+        if isinstance(skill, str) and skill in registry:
+            ports = registry.get(skill).port_map()
+            for key, value in params.items():
+                if key in ports and is_ref(value) and not ports[key].output:
+                    readers.setdefault(ref_key(value), ports[key])
+    out: dict[str, Any] = {}
+    for key, value in spec_values.items():
+        kind = types.get(key)
         try:
-            return int(options[key].strip())
+            if kind is not None and isinstance(value, str) and kind != "str":
+                value = _bb_value(kind, value)
+            elif kind == "float" and isinstance(value, int):
+                value = float(value)
+            elif kind is None and isinstance(value, str) and key in readers \
+                    and readers[key].type_name.startswith("list"):
+                value = readers[key].from_text(value)
+            elif kind is None and isinstance(value, int) and key in readers \
+                    and readers[key].type_name == "float":
+                value = float(value)
         except ValueError:
-            self.err(elem, f"{key}={options[key]!r} is not an integer")
-            return None
-
-    def parallel_policy(self, elem: XElem, options: dict[str, str], n: int) -> str:
-        success = self.int_option(elem, options, "success_count", -1)
-        failure = self.int_option(elem, options, "failure_count", 1)
-        if failure not in (1, None):
-            self.err(elem, f"Parallel failure_count={failure} is not supported (only 1: fail as "
-                           f"soon as one child fails)")
-        if success in (-1, None) or (success == n and n != 1):
-            return "success_on_all"
-        if success == 1:
-            return "success_on_one"
-        self.err(elem, f"Parallel success_count={success} is not supported (-1 = all, 1 = one)")
-        return "success_on_all"
+            pass  # left as text: the validator names the port and what it expected
+        out[key] = value
+    return out
 
 
-def from_xml(text: str | bytes, *, path: str | None = "<string>", registry: Any = None) -> TreeSpec:
-    """Read BT.CPP v4 XML written by :func:`to_xml` (or a compatible tool) into a valid spec.
+def from_xml(text: str | bytes, *, path: str | None = "<string>", registry: Any = None,
+             kinds: KindRegistry | None = None) -> TreeSpec:
+    """Read BT.CPP v4 XML (written by :func:`to_xml`, Groot2 or by hand) into a valid spec.
 
-    Raises :class:`~pbd_bt.tree.spec.TreeValidationError` (a ValidationError) with XML line numbers.
+    Raises :class:`~pbd_bt.tree.problems.TreeValidationError` (a ValidationError) with XML lines.
     """
-    registry = _registry(registry)
+    registry = default_skills(registry)
+    kinds = kinds or default_kinds()
     root = parse_xml_safely(text, path)
-    ctx = _Ctx(path)
+    problems = ProblemLog(path)
     if root.tag != "root":
         raise TreeValidationError([ValidationError(
             f"expected a BT.CPP <root> element, found <{root.tag}>", path=path, line=root.line)])
@@ -504,95 +654,128 @@ def from_xml(text: str | bytes, *, path: str | None = "<string>", registry: Any 
     metas = [e for e in root.children if e.tag == METADATA_TAG]
     for elem in root.children:
         if elem.tag not in ("BehaviorTree", METADATA_TAG, "TreeNodesModel"):
-            ctx.error(None, f"unsupported element <{elem.tag}> under <root>", line=elem.line)
+            problems.error(None, f"unsupported element <{elem.tag}> under <root>", line=elem.line)
     if not trees:
-        ctx.error(None, "no <BehaviorTree> found", line=root.line)
-        raise TreeValidationError(ctx.sorted_problems())
-    reader = _XmlReader(registry, ctx)
+        problems.error(None, "no <BehaviorTree> found", line=root.line)
+        raise TreeValidationError(problems.sorted_problems())
+    reader = XmlReader(registry, problems, kinds)
     main_id = root.attrib.get("main_tree_to_execute")
     if main_id is None:
         if len(trees) != 1:
-            ctx.error(None, "several <BehaviorTree>s but no main_tree_to_execute", line=root.line)
-            raise TreeValidationError(ctx.sorted_problems())
+            problems.error(None, "several <BehaviorTree>s but no main_tree_to_execute",
+                           line=root.line)
+            raise TreeValidationError(problems.sorted_problems())
         main_id = trees[0].attrib.get("ID", "main")
-    ctx.lines["name"] = root.line
-    meta = _read_metadata(metas[0], ctx) if metas else {}
-    if len(metas) > 1:
-        ctx.error(None, f"only one <{METADATA_TAG}> is allowed", line=metas[1].line)
+    problems.lines["name"] = root.line
+    meta: dict[str, Any] = {"objects": {}, "blackboard": {}}
+    types: dict[str, str] = {}
+    comments = [c for e in root.children for c in e.comments]
+    for record, pairs, line in _records(comments):
+        pairs = {k: _unpct(v) for k, v in pairs.items()}
+        if record == "tree":
+            for key in ("name", "scene", "description"):
+                if key in pairs:
+                    meta[key] = pairs[key]
+            if pairs.get("format", FORMAT) != FORMAT:
+                problems.error(None, f"pbd-bt metadata format {pairs['format']!r} is not "
+                                     f"{FORMAT}", line=line)
+        elif record == "object" and "name" in pairs and "class" in pairs:
+            meta["objects"][pairs["name"]] = pairs["class"]
+            problems.lines[f"objects.{pairs['name']}"] = line
+        elif record == "blackboard" and "key" in pairs and "type" in pairs:
+            types[pairs["key"]] = pairs["type"]
+    if metas:
+        meta.update(_read_metadata(metas[0], problems))
+        if len(metas) > 1:
+            problems.error(None, f"only one <{METADATA_TAG}> is allowed", line=metas[1].line)
     name = meta.pop("name", main_id)
     if name != main_id:
-        ctx.error(None, f"{METADATA_TAG} name {name!r} differs from main_tree_to_execute "
-                        f"{main_id!r}", line=metas[0].line)
+        problems.error(None, f"pbd-bt metadata name {name!r} differs from main_tree_to_execute "
+                             f"{main_id!r}", line=root.line)
     main = None
     subtrees: dict[str, Any] = {}
     seen_ids: set[str] = set()
+    initial: dict[str, Any] = {}
     for elem in trees:
         tree_id = elem.attrib.get("ID")
         if tree_id is None:
-            ctx.error(None, "<BehaviorTree> needs an ID", line=elem.line)
+            problems.error(None, "<BehaviorTree> needs an ID", line=elem.line)
             continue
         if tree_id in seen_ids:
-            ctx.error(None, f"duplicate <BehaviorTree ID={tree_id!r}>", line=elem.line)
+            problems.error(None, f"duplicate <BehaviorTree ID={tree_id!r}>", line=elem.line)
             continue
         seen_ids.add(tree_id)
         extra = [k for k in elem.attrib if k != "ID"]
         if extra:
-            ctx.error(None, f"unsupported attribute {extra[0]!r} on <BehaviorTree>", line=elem.line)
+            problems.error(None, f"unsupported attribute {extra[0]!r} on <BehaviorTree>",
+                           line=elem.line)
         if len(elem.children) != 1:
-            ctx.error(None, f"<BehaviorTree ID={tree_id!r}> must have exactly one child",
-                      line=elem.line)
+            problems.error(None, f"<BehaviorTree ID={tree_id!r}> must have exactly one child",
+                           line=elem.line)
             if tree_id != main_id:
-                ctx.broken_subtrees.add(tree_id)
+                problems.broken_subtrees.add(tree_id)
             continue
         node_path = "root" if tree_id == main_id else f"subtrees.{tree_id}"
-        ctx.lines[f"subtrees.{tree_id}"] = elem.line
-        node = reader.node(elem.children[0], node_path, 0)
+        problems.lines[f"subtrees.{tree_id}"] = elem.line
+        top = elem.children[0]
+        if tree_id == main_id:
+            initial, top = reader.initial_values(top)
+        node = reader.node(top, node_path, 0) if top is not None else None
         if tree_id == main_id:
             main = node
         elif node is None:
-            ctx.broken_subtrees.add(tree_id)
+            problems.broken_subtrees.add(tree_id)
         else:
             subtrees[tree_id] = node
     if main is None:
         if main_id not in seen_ids:
-            ctx.error(None, f"main_tree_to_execute {main_id!r} is not a <BehaviorTree> here",
-                      line=root.line)
-        raise TreeValidationError(ctx.sorted_problems() or [ValidationError(
+            problems.error(None, f"main_tree_to_execute {main_id!r} is not a <BehaviorTree> "
+                                 f"here", line=root.line)
+        raise TreeValidationError(problems.sorted_problems() or [ValidationError(
             "no main tree could be read", path=path, line=root.line)])
+    blackboard = dict(meta.pop("blackboard"))
+    blackboard.update(initial)
     spec = TreeSpec(name=name, root=main, subtrees=subtrees, **meta)
-    _Validator(spec, registry, ctx).run()
-    if ctx.problems:
-        raise TreeValidationError(ctx.sorted_problems())
-    return normalise_tree(spec, registry)
+    try:
+        blackboard = _typed_blackboard(blackboard, types, spec, registry)
+    except (KeyError, RecursionError):
+        pass  # a broken subtree reference: the validator reports it
+    spec = TreeSpec(name=name, root=main, subtrees=subtrees, blackboard=blackboard, **meta)
+    TreeValidator(spec, registry, problems, kinds).run()
+    if problems.problems:
+        raise TreeValidationError(problems.sorted_problems())
+    return normalise_tree(spec, registry, kinds)
 
 
-def _read_metadata(elem: XElem, ctx: _Ctx) -> dict[str, Any]:
+def _read_metadata(elem: XElem, problems: ProblemLog) -> dict[str, Any]:
+    """The ``<PbdBtMetadata>`` element of files written by pbd-bt before 2026-12."""
     out: dict[str, Any] = {}
     attrs = dict(elem.attrib)
     fmt = attrs.pop("format", None)
     if fmt != FORMAT:
-        ctx.error(None, f"{METADATA_TAG} format {fmt!r} is not {FORMAT}", line=elem.line)
+        problems.error(None, f"{METADATA_TAG} format {fmt!r} is not {FORMAT}", line=elem.line)
     for key in ("name", "scene", "description"):
         if key in attrs:
             out[key] = attrs.pop(key)
     for key in attrs:
-        ctx.error(None, f"unsupported attribute {key!r} on <{METADATA_TAG}>", line=elem.line)
+        problems.error(None, f"unsupported attribute {key!r} on <{METADATA_TAG}>", line=elem.line)
     objects: dict[str, str] = {}
     blackboard: dict[str, Any] = {}
     for child in elem.children:
         a = child.attrib
         if child.tag == "Object" and set(a) == {"name", "class"}:
             objects[a["name"]] = a["class"]
-            ctx.lines[f"objects.{a['name']}"] = child.line
+            problems.lines[f"objects.{a['name']}"] = child.line
         elif child.tag == "Entry" and set(a) == {"key", "type", "value"}:
-            ctx.lines[f"blackboard.{a['key']}"] = child.line
+            problems.lines[f"blackboard.{a['key']}"] = child.line
             try:
                 blackboard[a["key"]] = _bb_value(a["type"], a["value"])
             except ValueError as exc:
-                ctx.error(None, f"blackboard {a['key']!r}: {exc}", line=child.line)
+                problems.error(None, f"blackboard {a['key']!r}: {exc}", line=child.line)
         else:
-            ctx.error(None, f"unsupported <{child.tag}> in <{METADATA_TAG}> (expected <Object "
-                            f"name class> or <Entry key type value>)", line=child.line)
+            problems.error(None, f"unsupported <{child.tag}> in <{METADATA_TAG}> (expected "
+                                 f"<Object name class> or <Entry key type value>)",
+                           line=child.line)
     out["objects"] = objects
     out["blackboard"] = blackboard
     return out
@@ -631,6 +814,30 @@ def load_xml(path: str | Path, *, registry: Any = None) -> TreeSpec:
     return from_xml(data, path=str(p), registry=registry)
 
 
+def strip_to_btcpp(text: str | bytes) -> str:
+    """What a tool that keeps only what BT.CPP knows (Groot2) would leave of an XML file: no
+    comments, no elements BT.CPP does not know (``PbdBtMetadata``), the rest unchanged."""
+    import xml.dom.minidom
+
+    doc = xml.dom.minidom.parseString(text if isinstance(text, bytes) else text.encode("utf-8"))
+
+    def clean(node: Any) -> None:
+        for child in list(node.childNodes):
+            if child.nodeType == child.COMMENT_NODE:
+                node.removeChild(child)
+            elif child.nodeType == child.ELEMENT_NODE:
+                known = child.tagName in BTCPP_FILE_ELEMENTS or child.tagName in \
+                    BTCPP_BUILTIN_NODES or node.nodeType == node.ELEMENT_NODE and \
+                    node.tagName not in ("root", "TreeNodesModel")
+                if not known:
+                    node.removeChild(child)
+                else:
+                    clean(child)
+
+    clean(doc.documentElement)
+    return doc.documentElement.toxml()
+
+
 # ================================================================================================
 # py_trees' own XML parser
 # ================================================================================================
@@ -644,7 +851,10 @@ def _skill_adapter(cls: type[Skill]) -> type:
     inputs = {p.name: PortInformation(data_type=p.type, required=bool(p.required),
                                       description=p.description,
                                       default_value=p.default if p.has_default else None)
-              for p in cls.ports}
+              for p in cls.ports if not p.output}
+    outputs = {p.name: PortInformation(data_type=p.type, required=False,
+                                       description=p.description)
+               for p in cls.ports if p.output}
 
     def __init__(self: Any, name: str, behaviour_class_name: str | None = None,
                  **kwargs: str) -> None:
@@ -654,14 +864,17 @@ def _skill_adapter(cls: type[Skill]) -> type:
 
     def _read_port(self: Any, port: Any) -> tuple[bool, Any, str]:
         try:
-            return True, self.get_input(port.name), "py_trees port"
+            value = self.get_input(port.name)
+            if isinstance(value, str) and port.type_name.startswith("list"):
+                value = port.from_text(value)  # a list set by a Script arrives as 'a;b;c'
+            return True, value, "py_trees port"
         except NoDataAvailable:
             return False, None, "default"
         except Exception as exc:  # type mismatch, None values ...
-            raise _PortError(FailureReason.PRECONDITION, f"port {port.name!r}: {exc}") from None
+            raise PortError(FailureReason.PRECONDITION, f"port {port.name!r}: {exc}") from None
 
     return type(f"{cls.__name__}XmlNode", (PortsMixin, cls),
-                {"INPUT_PORTS": inputs, "OUTPUT_PORTS": {}, "__init__": __init__,
+                {"INPUT_PORTS": inputs, "OUTPUT_PORTS": outputs, "__init__": __init__,
                  "_read_port": _read_port, "__module__": __name__}, register=False)
 
 
@@ -671,8 +884,6 @@ def _builtin_adapters() -> dict[str, type]:
     # strings by type hint here: the constructors convert explicitly.
     import py_trees
     from py_trees.ports import PortsMixin
-
-    from pbd_bt.tree.spec import TickTimeout
 
     class RetryUntilSuccessful(PortsMixin, py_trees.decorators.Retry, register=False):
         INPUT_PORTS: dict = {}
@@ -712,13 +923,34 @@ def _builtin_adapters() -> dict[str, type]:
                      **kwargs: str):
             super().__init__(name=name, child=child, behaviour_class_name=behaviour_class_name)
 
+    class ScriptNode(PortsMixin, py_trees.behaviour.Behaviour, register=False):
+        """BT.CPP Script, as far as pbd-bt writes it: literal assignments ``key:=value``."""
+
+        INPUT_PORTS: dict = {}
+        OUTPUT_PORTS: dict = {}
+
+        def __init__(self, name: str, code: str = "", behaviour_class_name: str | None = None,
+                     **kwargs: str):
+            super().__init__(name=name, behaviour_class_name=behaviour_class_name)
+            self.assignments = []
+            for part in _split_script(code):
+                match = _SCRIPT_RE.match(part)
+                if match is None:
+                    raise ValueError(f"Script code {part!r} is not key:=literal")
+                self.assignments.append((match.group(1), _script_value(match.group(2))))
+
+        def update(self) -> py_trees.common.Status:
+            for key, value in self.assignments:
+                py_trees.blackboard.Blackboard.set("/" + key, value)
+            return py_trees.common.Status.SUCCESS
+
     return {"RetryUntilSuccessful": RetryUntilSuccessful, "Timeout": TimeoutMsec,
-            "Parallel": CountedParallel, "Inverter": InverterNode}
+            "Parallel": CountedParallel, "Inverter": InverterNode, "Script": ScriptNode}
 
 
 def py_trees_node_registry(registry: Any = None) -> dict[str, type]:
     """``{tag: PortsMixin class}`` for ``parse_behaviour_tree_xml(node_registry=...)``."""
-    registry = _registry(registry)
+    registry = default_skills(registry)
     nodes = dict(_builtin_adapters())
     for name in registry.names():
         nodes[name] = _skill_adapter(registry.get(name))

@@ -236,6 +236,6 @@ def compile_actions(seq: ActionSequence, *, scene_objects: Mapping[str, str] | N
     spec = TreeSpec(name=tree_name, root=root, subtrees=subtrees, objects=objects, scene=scene,
                     description=f"compiled from {seq.source}: " + ", ".join(
                         f"{a.action} {a.object}" + (f"->{a.target}" if a.target else "") for a in seq.actions))
-    from pbd_bt.tree.spec import check_tree
+    from pbd_bt.tree.validate import check_tree
     check_tree(spec, registry)
     return CompileResult(spec, bindings, inserted)

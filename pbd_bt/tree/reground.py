@@ -18,8 +18,8 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any, Mapping
 
-from pbd_bt.tree.spec import (COMPOSITES, DECORATORS, Provenance, SkillNode, SubtreeRef, Substitution, TreeSpec,
-                    definitions, iter_nodes)
+from pbd_bt.tree.spec import (Provenance, SkillNode, SubtreeRef, Substitution, TreeSpec,
+                    definitions, iter_nodes, map_children)
 
 __all__ = ["object_requirements", "reground_tree"]
 
@@ -133,11 +133,7 @@ def reground_tree(spec: TreeSpec, scene_objects: Mapping[str, str | None], ontol
         if isinstance(node, SubtreeRef):
             remap = {k: (chosen.get(v, v) if isinstance(v, str) else v) for k, v in node.remap.items()}
             return replace(node, remap=remap, provenance=with_subs(node.provenance, subs(node.remap)))
-        if isinstance(node, COMPOSITES):
-            return replace(node, children=tuple(fix(c) for c in node.children))
-        if isinstance(node, DECORATORS):
-            return replace(node, child=fix(node.child))
-        return node
+        return map_children(node, fix)
 
     blackboard = {k: (chosen.get(v, v) if isinstance(v, str) and v in req else v) for k, v in spec.blackboard.items()}
     objects = {}

@@ -225,7 +225,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     name = "tree"
     spec = None
     if isinstance(tree, (str, Path)):
-        from pbd_bt.tree.spec import load_any
+        from pbd_bt.tree import load_any
         source = source or str(tree)
         spec = load_any(tree)
     elif type(tree).__name__ == "TreeSpec":
@@ -253,7 +253,7 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
     build_wall = time.perf_counter() - t0
     try:
         if spec is not None:
-            from pbd_bt.tree.spec import build_tree, seed_blackboard
+            from pbd_bt.tree import build_tree, seed_blackboard
             py_trees.blackboard.Blackboard.clear()
             seed_blackboard(spec)
             bt = build_tree(spec)
