@@ -570,15 +570,13 @@ def _read_class_map(path: Path) -> list[tuple[str, str, int | None]]:
     """Entries ``(alias, class name, 1-based line)`` of a class_map.yaml; OntologyError if malformed."""
     import yaml
 
-    try:
-        text = path.read_text(encoding="utf-8")
-        node = yaml.compose(text)
-    except OSError as e:
-        raise OntologyError(f"cannot read the class map ({e.strerror})", path=str(path)) from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        raise OntologyError(f"malformed YAML: {getattr(e, 'problem', e)}", path=str(path),
-                            line=mark.line + 1 if mark else None) from None
+    from pbd_bt.reading import YAML_CONFIG, compose_yaml, read_text
+    try:  # the reading layer: UTF-8, size, nesting, no anchors/aliases/tags
+        node = compose_yaml(read_text(path, what="class map", limits=YAML_CONFIG), str(path))
+    except OntologyError:
+        raise
+    except InputError as e:
+        raise OntologyError(e.bare_message, path=e.path, line=e.line, expected=e.expected) from None
     expected = f"format: {CLASS_MAP_FORMAT} and classes: {{Class: [name, ...]}}"
     if not isinstance(node, yaml.MappingNode):
         raise OntologyError("not a mapping", path=str(path), expected=expected)

@@ -8,6 +8,7 @@ file serves any camera resolution. Times are in seconds and converted with the i
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -99,15 +100,10 @@ class Params:
         """Parameters from a YAML mapping (unknown keys are an error); defaults when ``path`` is None."""
         if path is None:
             return cls()
+        from pbd_bt.reading import YAML_CONFIG, compose_yaml, read_text
         p = Path(path)
-        try:
-            node = yaml.compose(p.read_text(encoding="utf-8"), Loader=yaml.SafeLoader)
-        except FileNotFoundError:
-            raise InputError("file not found", path=str(p)) from None
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            raise InputError(f"invalid YAML: {getattr(exc, 'problem', exc)}", path=str(p),
-                             line=mark.line + 1 if mark else None) from None
+        # the reading layer: UTF-8, size, nesting, no anchors/aliases/tags
+        node = compose_yaml(read_text(p, what="parameter file", limits=YAML_CONFIG, allow_empty=True), str(p))
         if node is None:
             return cls()
         if not isinstance(node, yaml.MappingNode):
@@ -131,6 +127,8 @@ class Params:
                     values[k.value] = v.value.lower() == "true"
                 else:
                     values[k.value] = float(v.value)
+                    if not math.isfinite(values[k.value]):  # .nan, .inf, 1e400
+                        raise ValueError
             except ValueError:
                 raise InputError(f"parameter {k.value!r}: {v.value!r} is not a {ftype}", path=str(p),
                                  line=line) from None
