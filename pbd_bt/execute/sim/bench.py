@@ -1,7 +1,7 @@
-"""Simulation benchmark (``pbd-bt bench`` stage ``sim``): headless real-time factor, planning
-time per skill, executed duration ÷ TOPP-RA optimum, and TOPP-RA under the Panda's limits side
-by side with mplib's default timing (``Planner.TOPP``: 1 rad/s, 1 rad/s² per joint) on the same
-paths.
+"""Simulation benchmark (``pbd-bt bench`` stage ``sim``), for each robot (the Panda, the Fetch):
+headless real-time factor, planning time per skill, executed duration ÷ TOPP-RA optimum, and
+TOPP-RA under the robot's limits side by side with mplib's default timing (``Planner.TOPP``:
+1 rad/s, 1 rad/s² per joint) on the same paths.
 
 All numbers come from full runs of the paper's trees (``trees/watering_plant.yaml`` on
 ``sim_scenes/plant_watering.yaml``; the full bench adds ``trees/prepare_meal.yaml`` on
@@ -18,7 +18,7 @@ from typing import Any, Iterable
 from pbd_bt.resources import data_dir
 
 
-def _runs(tree: str, scene: str, seeds: Iterable[int]) -> tuple[list[Any], list[dict]]:
+def _runs(tree: str, scene: str, seeds: Iterable[int], robot: str | None = None) -> tuple[list[Any], list[dict]]:
     from pbd_bt.execute.sim.runner import run_tree_in_sim
     from pbd_bt.execute.sim.world import SimWorld
 
@@ -34,7 +34,7 @@ def _runs(tree: str, scene: str, seeds: Iterable[int]) -> tuple[list[Any], list[
         created: list[SimWorld] = []
         SimWorld.__init__ = init  # type: ignore[method-assign]
         try:
-            reports.append(run_tree_in_sim(tree, scene, seed))
+            reports.append(run_tree_in_sim(tree, scene, seed, robot=robot))
         finally:
             SimWorld.__init__ = orig_init  # type: ignore[method-assign]
         for w in created:
@@ -42,9 +42,15 @@ def _runs(tree: str, scene: str, seeds: Iterable[int]) -> tuple[list[Any], list[
     return reports, motions
 
 
-def bench_sim(quick: bool = False, seeds: Iterable[int] | None = None) -> dict[str, Any]:
-    """Figures (dict) for the sim stage. ``quick``: the watering tree on 2 seeds; else both trees
-    on 5 seeds each."""
+#: The robots benchmarked by default: the scene's Panda, then the mobile Fetch.
+ROBOTS = ("panda", "fetch")
+
+
+def bench_sim(quick: bool = False, seeds: Iterable[int] | None = None,
+              robots: Iterable[str] | None = None) -> dict[str, Any]:
+    """Figures (dict) for the sim stage, per robot. ``quick``: the watering tree on 2 seeds; else
+    both trees on 5 seeds each. The first robot's (the Panda's) figures sit at the top level as
+    before; every other robot's under its name (``fetch.watering_plant.success``)."""
     from pbd_bt.execute.sim.timing import mplib_default_timing
 
     trees = data_dir("trees")
@@ -55,8 +61,22 @@ def bench_sim(quick: bool = False, seeds: Iterable[int] | None = None) -> dict[s
     seeds = list(seeds) if seeds is not None else list(range(2 if quick else 5))
     out: dict[str, Any] = {"seeds": seeds}
     t0 = time.perf_counter()
+    robots = list(robots) if robots is not None else list(ROBOTS)
+    for k, robot in enumerate(robots):
+        figures = _bench_robot(robot, cases, seeds, mplib_default_timing)
+        if k == 0:
+            out.update(figures)
+        else:
+            out[robot] = figures
+    out["robots"] = robots
+    out["bench_wall_s"] = round(time.perf_counter() - t0, 1)
+    return out
+
+
+def _bench_robot(robot: str, cases: list, seeds: list[int], mplib_default_timing: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
     for name, tree, scene in cases:
-        reports, motions = _runs(str(tree), str(scene), seeds)
+        reports, motions = _runs(str(tree), str(scene), seeds, robot)
         plan: dict[str, list[float]] = {}
         for r in reports:
             for j in r.jobs:
@@ -81,7 +101,6 @@ def bench_sim(quick: bool = False, seeds: Iterable[int] | None = None) -> dict[s
             "mplib_default_timing_total_s": round(mp_total, 3),
             "mplib_default_over_topp_optimum": round(mp_total / opt, 3) if opt else None,
         }
-    out["bench_wall_s"] = round(time.perf_counter() - t0, 1)
     return out
 
 
