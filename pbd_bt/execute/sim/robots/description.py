@@ -161,6 +161,11 @@ class RobotDescription:
             all; a torso's travel in metres is no angle).
         wrist_joints: indices of the wrist joints a pour wants near mid-range (default the last 3).
         sim_fixed_joints: other joints of the sim model and the value they are held at.
+        settle_tolerance: joint error (rad or m) within which a motion counts as arrived, if
+            larger than the jobs' default (2 mrad).
+        self_collisions: whether the robot's links collide with each other in the simulation
+            (off for a robot whose model has touching links, e.g. the Fetch's torso and its
+            fixed sleeve; the planner checks self-collisions with the SRDF's exceptions).
         link_patch_radius: links (fingers) given SAPIEN's torsional patch radius (m).
         urdf_scene_model: the scene-file ``build.robot.model`` whose ``qpos`` applies to this
             robot ("" if none).
@@ -186,6 +191,8 @@ class RobotDescription:
     wrist_joints: tuple[int, ...] | None = None
     sim_fixed_joints: tuple[tuple[str, float], ...] = ()
     link_patch_radius: float = 0.1
+    self_collisions: bool = True
+    settle_tolerance: float = 0.0
     urdf_scene_model: str = ""
     description: str = ""
 

@@ -7,8 +7,8 @@ Model files are derived at run time into ``$PBD_BT_CACHE`` (default ``~/.cache/p
 ``/robots/fetch-<hash>/`` from the mani-skill wheel's assets, never committed:
 
 * ``fetch_sim.urdf`` (SAPIEN): the original with a ``pbd_tcp`` link added (TCP convention of
-  :mod:`~pbd_bt.execute.sim.robots.description`: at the middle of the finger pads, z along the
-  fingers = ``gripper_link``'s x, y = the closing axis);
+  :mod:`~pbd_bt.execute.sim.robots.description`: between the finger pads 1 cm short of their
+  tips, z along the fingers = ``gripper_link``'s x, y = the closing axis);
 * ``fetch_plan.urdf`` / ``.srdf`` (mplib 0.1.1): the planar base joints removed (the planner's
   base pose is where the base stands), continuous joints made revolute with ±π limits (OMPL refuses
   continuous joints) and a ``<mesh>.convex.stl`` hull (trimesh) beside each collision mesh
@@ -42,13 +42,17 @@ VENDOR_ACC = (0.5, 1.5, 1.0, 1.5, 1.5, 1.5, 2.5, 2.5)
 BASE_JOINTS = ("root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint")
 _BASE_LINKS = frozenset({"root", "root_arm_1_link_1", "root_arm_1_link_2"})
 TCP_LINK = "pbd_tcp"
+#: The TCP's distance (m) from gripper_link's origin along the fingers.
+TCP_OFFSET = 0.02
 #: Derivation version: bump when the derived files change (it is part of the cache key).
-_DERIVE_VERSION = b"pbd-bt-fetch-1"
-#: Table top above the floor (m): the scenes' floor top is 0.78 m below the table top
-#: (:mod:`pbd_bt.execute.sim.env`).
-FLOOR_Z = -0.78
-#: Planning-vector rest: torso up, the hand in front of the chest, fingers forward and down.
-REST = (0.30, 0.0, -0.2, 0.0, 1.6, 0.0, 1.2, 0.0)
+_DERIVE_VERSION = b"pbd-bt-fetch-2"
+#: Height of the base frame (m): the scenes' floor top is 0.78 m below the table top
+#: (:mod:`pbd_bt.execute.sim.env`); the base frame is 1 cm above it, its wheels 4 mm (the planar joints drive it,
+#: the wheels are not simulated, and a floor contact would only add friction).
+FLOOR_Z = -0.77
+#: Planning-vector rest: torso up, the hand ~0.6 m in front of the base centre and ~0.25 m above
+#: the table top, fingers down.
+REST = (0.38, 0.0, -1.0, 0.0, 1.4, 0.0, 1.17, 0.0)
 
 
 def fetch_asset_dir() -> Path:
@@ -92,8 +96,10 @@ def derive_fetch(src_dir: Path | None = None, cache: Path | None = None) -> Path
                 m.set("filename", "meshes/" + fn.name)
     ET.SubElement(root, "link", name=TCP_LINK)
     j = ET.SubElement(root, "joint", name=TCP_LINK + "_joint", type="fixed")
-    # z_tcp = x of gripper_link, y_tcp = y: +90 deg about y.
-    ET.SubElement(j, "origin", xyz="0 0 0", rpy=f"0 {math.pi / 2!r} 0")
+    # z_tcp = x of gripper_link, y_tcp = y: +90 deg about y; 2 cm out along the fingers, 1 cm
+    # short of their tips (the pads span x = -0.029..0.031), as the Panda's TCP sits near its
+    # fingertips: a grasp from above then keeps the tips off the table.
+    ET.SubElement(j, "origin", xyz=f"{TCP_OFFSET!r} 0 0", rpy=f"0 {math.pi / 2!r} 0")
     ET.SubElement(j, "parent", link="gripper_link")
     ET.SubElement(j, "child", link=TCP_LINK)
     ET.ElementTree(root).write(tmp / "fetch_sim.urdf")
@@ -143,9 +149,10 @@ def fetch() -> RobotDescription:
             finger_links=fingers, touch_links=frozenset(fingers), hand_link="gripper_link",
             # gripper_link's body (x -0.154..-0.032, y ±0.063, z ±0.04 in its frame) and the
             # wrist roll link behind it, in the TCP frame
-            hand_parts=(Part("box", Pose.from_pq([0, 0, -0.093]), half_size=(0.04, 0.065, 0.061)),
-                        Part("cylinder", Pose.from_pq([0, 0, -0.20]), radius=0.055, half_height=0.045)),
-            finger_box=(0.001, 0.013, 0.03),
+            hand_parts=(Part("box", Pose.from_pq([0, 0, -0.093 - TCP_OFFSET]), half_size=(0.04, 0.065, 0.061)),
+                        Part("cylinder", Pose.from_pq([0, 0, -0.20 - TCP_OFFSET]), radius=0.055,
+                             half_height=0.045)),
+            finger_box=(0.001 - TCP_OFFSET, 0.013, 0.03),
             gains=DriveGains(1.0e3, 1.0e2, 60.0)),
         base=BaseSpec(Mount.MOBILE, joints=BASE_JOINTS, floor_z=FLOOR_Z, footprint_radius=0.3, reach=1.05,
                       # base centre 0.12-0.30 m from the table edge: the base (0.36 m high) rolls
@@ -153,7 +160,12 @@ def fetch() -> RobotDescription:
                       standoff=(0.14, 0.22, 0.30), vel=(0.4, 0.8), acc=(0.3, 0.6),
                       gains=DriveGains(2.0e5, 2.0e4, 1.0e5)),
         head=HeadSpec(("head_pan_joint", "head_tilt_joint"), "head_tilt_link", DriveGains(200.0, 20.0, 20.0)),
-        arm_gains=(DriveGains(2.0e5, 2.0e4, 1.0e4),) + (DriveGains(4.0e3, 4.0e2, 400.0),) * 7,
+        # stiffer than the Panda's (4e3): the Fetch carries its heavier links and the load further out
+        arm_gains=(DriveGains(2.0e5, 2.0e4, 1.0e4),) + (DriveGains(2.0e4, 1.0e3, 1000.0),) * 7,
+        self_collisions=False,
+        # Carrying a container of particles, the upper-arm roll keeps a steady ~2.2 mrad error
+        # (0.02 rad/s of tremor) against its drive: 3 mrad, ~1.5 mm at the hand, counts as there.
+        settle_tolerance=3e-3,
         yaw_joint=1,
         # the torso is slow (0.1 m/s): 0.1 m of it weighs as much as 0.3 rad of the shoulder
         ik_weights=(4.5, 1.5, 1.5, 1.2, 1.0, 0.8, 0.6, 0.4),

@@ -43,17 +43,22 @@ STEP = 0.12
 CORNER_CLEARANCE = 0.32
 #: Extra distance (m) from the table edge of the ring the base drives around the table on.
 RING = 0.62
-#: Most candidates IK-checked per decision (best first by the geometric pre-score).
-MAX_CHECKED = 40
+#: Most candidates IK-checked per decision (best first by the geometric pre-score), and the
+#: number of feasible ones after which the search stops.
+MAX_CHECKED = 30
+ENOUGH_FEASIBLE = 5
 
 
 @dataclass(frozen=True)
 class ReachTarget:
-    """A point a job must reach: an object's origin (world (3,)) and its height (m)."""
+    """A point a job must reach: an object's origin (world (3,)), its height (m), and how:
+    ``grasp`` (one of the object's grasps), ``spot`` (the held object set down upright there),
+    ``over`` (the held object carried upright above it), ``near`` (a hand above or beside it)."""
 
     name: str
     position: tuple[float, float, float]
     height: float
+    kind: str = "near"
 
 
 def reach_targets(world: "SimWorld", params: Mapping[str, Any]) -> list[ReachTarget]:
@@ -62,6 +67,7 @@ def reach_targets(world: "SimWorld", params: Mapping[str, Any]) -> list[ReachTar
     ``original`` place or to a ``pose``, that spot."""
     env = world.env
     out: list[ReachTarget] = []
+    holding = world.held is not None
     for key in ("object", "target"):
         name = params.get(key)
         if not isinstance(name, str) or name not in env.objects:
@@ -69,15 +75,17 @@ def reach_targets(world: "SimWorld", params: Mapping[str, Any]) -> list[ReachTar
         o = env.objects[name]
         if name == world.held:
             loc = params.get("location", "original" if key == "object" and params.get("target") is None else None)
+            h = o.geometry.height
             if loc == "original":
                 p = world.origins[name].p
-                out.append(ReachTarget(name + "@origin", (float(p[0]), float(p[1]), 0.0), o.geometry.height))
+                out.append(ReachTarget(name + "@origin", (float(p[0]), float(p[1]), 0.0), h, "spot"))
             elif loc == "pose" and isinstance(params.get("pose"), (list, tuple)) and len(params["pose"]) >= 2:
                 xy = params["pose"]
-                out.append(ReachTarget(name + "@pose", (float(xy[0]), float(xy[1]), 0.0), o.geometry.height))
+                out.append(ReachTarget(name + "@pose", (float(xy[0]), float(xy[1]), 0.0), h, "spot"))
             continue
         p = o.pose().p
-        out.append(ReachTarget(name, (float(p[0]), float(p[1]), float(p[2])), o.geometry.height))
+        kind = "over" if holding else ("grasp" if o.geometry.grasps else "near")
+        out.append(ReachTarget(name, (float(p[0]), float(p[1]), float(p[2])), o.geometry.height, kind))
     return out
 
 
@@ -132,19 +140,19 @@ class StandPlanner:
     def _shoulder(self, base: Pose) -> np.ndarray:
         return np.asarray(base.p[:2])
 
-    def reaches(self, base: Pose, target: ReachTarget) -> bool:
+    def reaches(self, base: Pose, target: ReachTarget, restarts: int = 3) -> bool:
         """Whether the torso and arm reach ``target`` from ``base``: a horizontal grasp from the
         robot's side at the object's mid-height, or one from above (IK, collision-free against
         the table and the robot itself)."""
         key = (round(base.p[0], 3), round(base.p[1], 3), round(float(base.q[3]), 4), round(float(base.q[0]), 4),
-               target.name, round(target.position[0], 3), round(target.position[1], 3))
+               target.name, target.kind, round(target.position[0], 3), round(target.position[1], 3), self.world.held)
         if key in self._reach_cache:
             return self._reach_cache[key]
         pl = self.world.planner
         old = pl.base_pose
         pl.set_base(base)
         try:
-            ok = any(pl.ik(pose, pl.home, restarts=3, ignore=("scene", *self.world.env.objects),
+            ok = any(pl.ik(pose, pl.home, restarts=restarts, ignore=("scene", *self.world.env.objects),
                            max_solutions=1)[0] is not None for pose in self._probe_poses(base, target))
         finally:
             pl.set_base(old)
@@ -152,9 +160,27 @@ class StandPlanner:
         return ok
 
     def _probe_poses(self, base: Pose, t: ReachTarget) -> list[Pose]:
+        """TCP poses any one of which, reached, makes ``t`` reachable (module docstring)."""
         from pbd_bt.execute.sim.jobs.base import frame_quat
 
+        w = self.world
         p = np.asarray(t.position, dtype=float)
+        g = w.grasp_in_tcp
+        if t.kind == "grasp" and t.name in w.env.objects:
+            from pbd_bt.execute.sim.jobs.grasp import grasp_candidates
+            o = w.env.objects[t.name]
+            return [c.tcp for c in grasp_candidates(o.geometry, o.pose(), np.asarray(base.p[:2]))[:10]]
+        if t.kind in ("spot", "over") and g is not None and w.held is not None:
+            held = w.env.objects[w.held]
+            if t.kind == "spot":
+                z = 0.003
+            else:
+                # the held object's bottom 5 cm above the target's top
+                lo, _ = held.geometry.local_aabb()
+                z = p[2] + t.height + 0.05 - lo[2]
+            yaw0 = math.atan2(*(p[:2] - np.asarray(base.p[:2]))[::-1])
+            return [Pose.from_pq([p[0], p[1], z], yaw_quat(yaw0 + dy)) * g.inv()
+                    for dy in (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2, math.pi)]
         d = p[:2] - np.asarray(base.p[:2])
         d = np.array([*(d / (np.linalg.norm(d) + 1e-9)), 0.0])
         side = Pose.from_pq([p[0], p[1], p[2] + min(0.5 * t.height, 0.10)],
@@ -181,18 +207,20 @@ class StandPlanner:
             scored.append((pre, c))
         scored.sort(key=lambda x: x[0])
         names = {t.name for t in targets}
-        others = [ReachTarget(n, tuple(float(v) for v in o.pose().p), o.geometry.height)
+        others = [ReachTarget(n, tuple(float(v) for v in o.pose().p), o.geometry.height, "near")
                   for n, o in self.world.env.objects.items() if n not in names and n != self.world.held]
         best = None
+        feasible = 0
         for i, (pre, c) in enumerate(scored[:MAX_CHECKED]):
             if not self.reaches_all(c, targets):
                 continue
+            feasible += 1
             n_other = sum(1 for o in others if np.linalg.norm(np.asarray(o.position[:2]) - np.asarray(c.p[:2])) <= reach
-                          and self.reaches(c, o))
+                          and self.reaches(c, o, restarts=1))
             key = (-n_other, pre)
             if best is None or key < best[0]:
                 best = (key, c)
-            if n_other == len(others):
+            if n_other == len(others) or feasible >= ENOUGH_FEASIBLE:
                 break
         if best is None:
             raise OutOfReach(f"no stand-off beside the table reaches {', '.join(sorted(names))} "
