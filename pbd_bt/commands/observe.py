@@ -117,7 +117,42 @@ def _sources(text: str) -> tuple[str, ...]:
     return out
 
 
+def cmd_evaluate_clips(args) -> int:
+    """Observe + recognise + evaluate every labelled clip of a folder; per-clip table."""
+    import json as _json
+    from dataclasses import replace
+
+    from pbd_bt.observe.clips import evaluate_clips, format_clips_table
+    from pbd_bt.observe.perception_config import PerceptionConfig
+    cfg = PerceptionConfig(detector=args.detector)
+    if args.discovery == "off":
+        cfg = replace(cfg, discover=False)
+    if args.discovery_sources or args.localizer:
+        cfg = replace(cfg, discovery=replace(cfg.discovery, **{k: v for k, v in (
+            ("sources", args.discovery_sources), ("localizer", args.localizer)) if v}))
+    out = evaluate_clips(args.folder, cache_dir=args.cache, config=cfg)
+    print(format_clips_table(out))
+    if args.json:
+        from pbd_bt.fileio import write_json_atomic
+        write_json_atomic(args.json, {k: v for k, v in out.items() if k != "result"})
+        print(f"wrote {args.json}")
+    return 0
+
+
 def register(sub) -> None:
+    q = sub.add_parser(
+        "evaluate-clips", help="labelled real clips (CLIP.mp4 + CLIP.json) -> observe, recognise, evaluate; table",
+        description="Every labelled clip of FOLDER through observe (one setting for all), recognise and evaluate; "
+                    "observations are cached (--cache) so a recogniser change re-runs only recognition.")
+    q.add_argument("folder", help="folder of CLIP.mp4 with CLIP.json labels beside each")
+    q.add_argument("--detector", help="MODEL.onnx (default: YOLOX-Nano from the model cache)")
+    q.add_argument("--localizer", help="class-agnostic proposal model (default: the model cache)")
+    q.add_argument("--discovery", choices=["on", "off"], help="object discovery (default on)")
+    q.add_argument("--discovery-sources", type=_sources, help="motion,proposals,detector (default all)")
+    q.add_argument("--cache", help="folder for cached observations (default: none)")
+    q.add_argument("--json", help="also write the per-clip results as JSON here")
+    q.set_defaults(func=cmd_evaluate_clips)
+
     p = sub.add_parser(
         "observe", help="video / OpenPose JSON / KIT take -> demonstration (*.demo.json)",
         description="Turn a recording into a Demonstration: hands and object boxes per frame (pbd_bt.demo/1).")
