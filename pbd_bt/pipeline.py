@@ -46,9 +46,9 @@ __all__ = ["observe", "load_demo", "recognise", "load_actions", "compile_actions
 # observe
 
 
-def observe(video: str | Path, *, config: "PerceptionConfig | None" = None, detector: str | None = None,
+def observe(video: str | Path, *, config: PerceptionConfig | None = None, detector: str | None = None,
             hands: str | None = None, pose: str | None = None, fps: float | None = None,
-            max_frames: int | None = None, progress: bool = False) -> "Demonstration":
+            max_frames: int | None = None, progress: bool = False) -> Demonstration:
     """Observe a video (mp4/avi/... or an image folder): hands and objects over time.
 
     Args:
@@ -71,7 +71,7 @@ def observe(video: str | Path, *, config: "PerceptionConfig | None" = None, dete
     return observe_video(video, cfg, fps=fps, max_frames=max_frames, progress=progress)
 
 
-def load_demo(path: str | Path, *, format: str | None = None, **options: Any) -> "Demonstration":
+def load_demo(path: str | Path, *, format: str | None = None, **options: Any) -> Demonstration:
     """Load a demonstration: ``*.demo.json``, a KIT Bimanual take folder or an OpenPose folder.
 
     Args:
@@ -93,9 +93,9 @@ def load_demo(path: str | Path, *, format: str | None = None, **options: Any) ->
 # recognise
 
 
-def recognise(demo: "Demonstration | str | Path", *, params: "Params | str | Path | None" = None,
+def recognise(demo: Demonstration | str | Path, *, params: Params | str | Path | None = None,
               action_files: Sequence[str | Path] = (), grammar: str | Path | None = None,
-              ontology: Any = None) -> "ActionSequence":
+              ontology: Any = None) -> ActionSequence:
     """Recognise the actions of a demonstration (pick, place, pour, plugin actions, activities).
 
     Args:
@@ -128,7 +128,7 @@ def recognise(demo: "Demonstration | str | Path", *, params: "Params | str | Pat
     return dataclasses.replace(seq, source=source) if source else seq
 
 
-def load_actions(path: str | Path) -> "ActionSequence":
+def load_actions(path: str | Path) -> ActionSequence:
     """Read an ``*.actions.json`` file (``pbd_bt.actions/1``)."""
     from pbd_bt.recognise.action_defs import load_actions as _load
 
@@ -155,9 +155,9 @@ def resolve_scene(scene: str | Path) -> Path:
                      expected=f"a scene file or one of {sorted(x.stem for x in folder.glob('*.yaml'))}")
 
 
-def compile_actions(seq: "ActionSequence | str | Path", *, scene: str | Path | Mapping[str, str] | None = None,
+def compile_actions(seq: ActionSequence | str | Path, *, scene: str | Path | Mapping[str, str] | None = None,
                     name: str | None = None, overrides: Mapping[str, str] | None = None,
-                    retries: int = 3, recovery: bool = True, ontology: Any = None) -> "TreeSpec":
+                    retries: int = 3, recovery: bool = True, ontology: Any = None) -> TreeSpec:
     """Compile an action sequence into a validated behaviour-tree spec.
 
     Args:
@@ -205,7 +205,7 @@ def compile_actions(seq: "ActionSequence | str | Path", *, scene: str | Path | M
 # tree files
 
 
-def load_tree(path: str | Path) -> "TreeSpec":
+def load_tree(path: str | Path) -> TreeSpec:
     """Load and validate a tree file: YAML (``pbd_bt.tree/1``) or BehaviorTree.CPP v4 XML
     (by suffix). Bad files raise :class:`pbd_bt.tree.spec.TreeValidationError` with file:line."""
     from pbd_bt.tree import load_any
@@ -213,7 +213,7 @@ def load_tree(path: str | Path) -> "TreeSpec":
     return load_any(path)
 
 
-def save_tree(spec: "TreeSpec", path: str | Path) -> None:
+def save_tree(spec: TreeSpec, path: str | Path) -> None:
     """Write ``spec`` atomically: ``*.xml`` as BehaviorTree.CPP v4 XML, else YAML."""
     if str(path).lower().endswith(".xml"):
         from pbd_bt.tree.btxml import save_xml
@@ -229,10 +229,10 @@ def save_tree(spec: "TreeSpec", path: str | Path) -> None:
 # run
 
 
-def run_tree(spec: "TreeSpec | str | Path", *, scene: str | Path | None = None, seed: int = 0,
+def run_tree(spec: TreeSpec | str | Path, *, scene: str | Path | None = None, seed: int = 0,
              robot: str | None = None, mock: bool | None = None, video: str | Path | None = None,
              report: str | Path | None = None, picture: bool = True,
-             remove: Iterable[str] = (), **options: Any) -> "RunReport | ExecutionReport":
+             remove: Iterable[str] = (), **options: Any) -> RunReport | ExecutionReport:
     """Run a tree: in the simulator (``scene=``) or on the deterministic mock world (``mock=True``).
 
     Args:
@@ -298,16 +298,16 @@ def run_tree(spec: "TreeSpec | str | Path", *, scene: str | Path | None = None, 
 class PipelineResult:
     """What :func:`run_pipeline` produced, stage by stage."""
 
-    demo: "Demonstration"
-    actions: "ActionSequence"
-    tree: "TreeSpec"
-    report: "RunReport | ExecutionReport"
+    demo: Demonstration
+    actions: ActionSequence
+    tree: TreeSpec
+    report: RunReport | ExecutionReport
 
 
 def run_pipeline(source: str | Path, *, scene: str | Path | None = None, seed: int = 0,
                  mock: bool | None = None, out: str | Path | None = None, name: str | None = None,
-                 params: "Params | str | Path | None" = None, action_files: Sequence[str | Path] = (),
-                 config: "PerceptionConfig | None" = None, video: str | Path | None = None) -> PipelineResult:
+                 params: Params | str | Path | None = None, action_files: Sequence[str | Path] = (),
+                 config: PerceptionConfig | None = None, video: str | Path | None = None) -> PipelineResult:
     """observe (or load) → recognise → compile → run, in one call.
 
     Args:
