@@ -19,7 +19,8 @@ def cmd_suite(args) -> int:
         return 0
     if open_suites.is_clips_folder(args.dataset):
         from pbd_bt.errors import InputError
-        res = open_suites.run_clips(args.dataset, args.out, Params.load(args.params))
+        res = open_suites.run_clips(args.dataset, args.out, Params.load(args.params), detector=args.detector,
+                                    localizer=args.localizer, cache_dir=args.cache, baseline=not args.no_baseline)
         if res is None:
             raise InputError("a folder of video clips needs the clip observer (pbd_bt.observe.clips), "
                              "which this installation lacks", path=str(args.dataset))
@@ -55,6 +56,9 @@ def register(sub) -> None:
     p.add_argument("--actions", action="append", help="extra action definition file (e.g. stir)")
     p.add_argument("--no-baseline", action="store_true", help="skip the paper's rules as published")
     p.add_argument("--out", default="out/suite", help="folder for suite.json, suite.md and the plot")
+    p.add_argument("--detector", help="video clips: object detector ONNX for `observe`")
+    p.add_argument("--localizer", help="video clips: class-agnostic localizer ONNX (discovery)")
+    p.add_argument("--cache", help="video clips: folder of observed *.demo.json (default: OUT/observed)")
     p.set_defaults(func=cmd_suite)
 
     p = sub.add_parser("synthetic-protocol",

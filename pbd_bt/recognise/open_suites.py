@@ -125,7 +125,9 @@ def format_something_else(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def run_clips(root: str | Path, out_dir: str | Path, params: Params | None = None) -> dict[str, Any] | None:
+def run_clips(root: str | Path, out_dir: str | Path, params: Params | None = None, *,
+              detector: str | None = None, localizer: str | None = None,
+              cache_dir: str | Path | None = None, baseline: bool = True) -> dict[str, Any] | None:
     """The real-video folder through H-E1's observer (:func:`pbd_bt.observe.clips.evaluate_clips`,
     which observes each clip once and caches the demo.json beside the output); None where that
     module is not installed in this checkout."""
@@ -133,12 +135,11 @@ def run_clips(root: str | Path, out_dir: str | Path, params: Params | None = Non
         from pbd_bt.observe.clips import evaluate_clips  # type: ignore[import-not-found]
     except ImportError:
         return None
-    cache = Path(out_dir) / "observed"
-    res = {"improved": evaluate_clips(root, cache_dir=cache)}
-    try:
-        res["paper"] = evaluate_clips(root, cache_dir=cache, params=PAPER_BASELINE)
-    except TypeError:  # an evaluate_clips without a params argument: the project's rules only
-        pass
+    cache = Path(cache_dir) if cache_dir else Path(out_dir) / "observed"
+    kw = {"cache_dir": cache, "detector": detector, "localizer": localizer}
+    res = {"improved": evaluate_clips(root, params=params or Params(), **kw)}
+    if baseline:  # the same observed clips (cached), the paper's rules
+        res["paper"] = evaluate_clips(root, params=PAPER_BASELINE, **kw)
     return res
 
 

@@ -269,9 +269,15 @@ def _image_extent(fd: FrameData) -> tuple[float, float]:
         if not len(stack):
             fd._cache[key] = (np.inf, np.inf)
         else:
-            W, H = float(stack[:, 2].max()), float(stack[:, 3].max())
-            fd._cache[key] = (W if np.count_nonzero(stack[:, 2] >= W - 1.0) >= 3 else np.inf,
-                              H if np.count_nonzero(stack[:, 3] >= H - 1.0) >= 3 else np.inf)
+            W = max((float(np.nanmax(b[:, 2])) for b in allb if np.isfinite(b).any()), default=np.inf)
+            H = max((float(np.nanmax(b[:, 3])) for b in allb if np.isfinite(b).any()), default=np.inf)
+
+            def edge(v: float, col: int) -> float:
+                # an edge cuts boxes of at least two tracks (a resting box's own side is none)
+                with np.errstate(invalid="ignore"):
+                    n = sum(bool(np.any(b[:, col] >= v - 1.0)) for b in allb)
+                return v if n >= 2 else np.inf
+            fd._cache[key] = (edge(W, 2), edge(H, 3))
     return fd._cache[key]
 
 
@@ -306,9 +312,22 @@ def _in_hand_when_first_seen(fd: FrameData, ep: Episode) -> bool:
     """The episode begins where the object is first seen (within th_n frames) and the hand is
     at it then: the demonstration starts with the object already held."""
     seen = np.nonzero(np.isfinite(fd.boxes[ep.obj]).all(axis=1))[0]
-    if not len(seen) or ep.start > seen[0] + fd.th_n:
+    hand = np.nonzero(np.isfinite(fd.hands[ep.hand]).all(axis=1))[0]
+    if not len(seen) or not len(hand):
         return False
-    near = fd.eval('C5', h=ep.hand, o=ep.obj)[seen[0]:seen[0] + fd.th_n + 1]
+    # both must be in view: a hand that comes into view after the object it carries (both
+    # entering from the border) is at it from its own first frame
+    first = max(int(seen[0]), int(hand[0]))
+    if ep.start > first + fd.th_n:
+        return False
+    if seen[0] + fd.th_n < hand[0]:
+        # the object was in view before the hand: only if it moved meanwhile (carried in by a
+        # hand still out of view) is it held; resting, it waits for the hand to pick or push it
+        c = fd.centroids[ep.obj][seen[0]:hand[0] + 1]
+        c = c[np.isfinite(c).all(axis=1)]
+        if not len(c) or float(np.max(np.linalg.norm(c - c[0], axis=1))) < fd.lift:
+            return False
+    near = fd.eval('C5', h=ep.hand, o=ep.obj)[first:first + fd.th_n + 1]
     return bool(near.any())
 
 
@@ -488,10 +507,16 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
         return None, "object keeps moving after release (C9)"
     cons.append("not C9")
     on = fd.eval('C11', o=ep.obj)[after]
-    if on.mean() < 0.5:
-        return None, "object is not on the table after release (C11)"
     look = slice(release + 1, min(n, max(ep.end, release) + 1 + 2 * int(fd.demo.fps)))
     far = fd.eval('C6', h=ep.hand, o=ep.obj)[look]
+    support = "C11"
+    if on.mean() < 0.5:
+        gone = ~np.isfinite(fd.hands[ep.hand][look]).all(axis=1)  # the hand left the view
+        if _table_seen(fd) or not (far.any() or min_run(gone, fd.th_n).any()):
+            return None, "object is not on the table after release (C11)"
+        # no table in view (a close-up): the object, released, rests where it is and the hand
+        # leaves it - it was put onto whatever supports it
+        support, on = "support", np.full(1, 0.5)
     conf = 0.6 + 0.4 * float(on.mean())
     if far.any():
         cons.append("C6")
@@ -499,13 +524,18 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
             cons.append("C8")
     else:
         conf *= 0.7
-    cons.append("C11")
+    cons.append(support)
     start = min(ep.settled_at, release)
     if release - start + 1 < fd.th_n:
         start = max(ep.start, release - fd.th_n + 1)
     end = ep.end if far.any() else release
     return Action(d.name, ep.hand, ep.obj, None, int(start), int(max(end, release)), round(conf, 3),
                   tuple(cons)), None
+
+
+def _table_seen(fd: FrameData) -> bool:
+    """A table is in the data: given by the input, or an object of the class Table."""
+    return fd.demo.table is not None or any(o.cls == "Table" for o in fd.scene.objects.values())
 
 
 def _opening_distance(fd: FrameData, obj: str, target: str, sel: np.ndarray) -> float:
