@@ -215,7 +215,7 @@ class NameMapper:
         return NameMapping(raw, GENERIC_CLASS, "generic", (), _GENERIC, note)
 
     def _ontology_via(self, name: str, cls: str) -> tuple[str, float]:
-        from pbd_bt.knowledge.ontology import _norm
+        from pbd_bt.knowledge.ontology import norm_name as _norm
         k = _norm(name)
         m = _INSTANCE_NUM.match(name)
         kb = _norm(m.group("base")) if m else k

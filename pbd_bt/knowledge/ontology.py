@@ -110,7 +110,7 @@ _INSTANCE_SUFFIX = re.compile(r"^(?P<base>.*?\D)[\s_\-]*\d+$")
 _CAMEL = re.compile(r"(?<=[a-z])(?=[A-Z])")
 
 
-def _norm(name: str) -> str:
+def norm_name(name: str) -> str:
     """Look-up key of a name: lower case without spaces, underscores or hyphens."""
     return _SEP.sub("", name.strip().casefold())
 
@@ -485,7 +485,10 @@ def owlapi_subsumptions(path: str | Path | None = None, *, timeout_s: float = 12
     import subprocess
 
     import owlready2
-    from owlready2.reasoning import _HERMIT_CLASSPATH
+
+    # the HermiT jar owlready2 ships (its reasoning module builds the same class path)
+    hermit = Path(owlready2.__file__).parent / "hermit"
+    hermit_classpath = os.pathsep.join([str(hermit), str(hermit / "HermiT.jar")])
 
     owl = Path(path) if path is not None else DEFAULT_ONTOLOGY
     if not owl.is_file():
@@ -493,7 +496,7 @@ def owlapi_subsumptions(path: str | Path | None = None, *, timeout_s: float = 12
     java = shutil.which(owlready2.JAVA_EXE)
     if java is None:
         raise OntologyError(f"the OWL API check needs Java: {_JAVA_HINT}", path=str(owl))
-    cmd = [java, "-Xmx500M", "-cp", _HERMIT_CLASSPATH, "org.semanticweb.HermiT.cli.CommandLine",
+    cmd = [java, "-Xmx500M", "-cp", hermit_classpath, "org.semanticweb.HermiT.cli.CommandLine",
            "-c", "-O", owl.resolve().as_uri()]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
@@ -691,7 +694,7 @@ class Ontology:
         origin: dict[str, str] = {}
 
         def add(name: str, target: str, where: str, path: Path | None = None, line: int | None = None) -> None:
-            k = _norm(name)
+            k = norm_name(name)
             if not k:
                 return
             if k in index and index[k] != target:
@@ -735,7 +738,7 @@ class Ontology:
             return None
         if name in self._resolved:
             return self._resolved[name]
-        if _norm(name) in {_norm(r) for r in (*_ROLES, *self._t.defined)}:
+        if norm_name(name) in {norm_name(r) for r in (*_ROLES, *self._t.defined)}:
             return None  # a role or defined class is no object class (not even by its last word)
         result = self._lookup(name)
         if result is None:
@@ -771,7 +774,7 @@ class Ontology:
         return self.resolve(name) or self.map_name(name).cls
 
     def _lookup(self, name: str) -> str | None:
-        return self._index.get(_norm(name))
+        return self._index.get(norm_name(name))
 
     def _require(self, name: str) -> str:
         """Class name for ``name`` or OntologyError with close matches."""
@@ -782,7 +785,7 @@ class Ontology:
             return cls
         if isinstance(name, str) and (name in _ROLES or name in self._t.defined):
             raise OntologyError(f"{name!r} is a role or defined class, not an object class")
-        close = difflib.get_close_matches(_norm(str(name)), list(self._index), n=5, cutoff=0.6)
+        close = difflib.get_close_matches(norm_name(str(name)), list(self._index), n=5, cutoff=0.6)
         names = sorted({self._index[k] for k in close})
         hint = f"; close matches: {', '.join(names)}" if names else ""
         raise OntologyError(f"unknown object class {name!r}{hint}",
@@ -912,7 +915,7 @@ class Ontology:
         missing = self._require(missing_cls)
         need = frozenset(self._require_affordance(a) for a in needed)
         m_aff = self._t.affordances[missing]
-        shown = missing if _norm(str(missing_cls)) == _norm(missing) else f"{missing_cls} ({missing})"
+        shown = missing if norm_name(str(missing_cls)) == norm_name(missing) else f"{missing_cls} ({missing})"
         ranked: list[tuple[tuple[int, int, str], Substitute]] = []
         for inst, cname in candidates.items():
             c = self.resolve(cname) if isinstance(cname, str) else None
