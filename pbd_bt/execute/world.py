@@ -27,6 +27,7 @@ class FailureReason(str, enum.Enum):
     PRECONDITION = "precondition"          # e.g. pour while not holding the source
     NO_IK = "no_ik"                        # no inverse-kinematics solution for the goal pose
     NO_PATH = "no_path"                    # the planner found no collision-free path
+    OUT_OF_REACH = "out_of_reach"          # outside the robot's workspace, even after moving its base
     GRASP_FAILED = "grasp_failed"          # gripper closed on nothing
     GRASP_LOST = "grasp_lost"              # object slipped out while moving
     SPILLED = "spilled"                    # too few particles reached the target

@@ -80,17 +80,20 @@ def frame_quat(z: np.ndarray, y: np.ndarray) -> np.ndarray:
     return mat_to_quat(np.stack([x, y, z], axis=1))
 
 
-def gripper_points(obj_in_tcp: Pose, width: float = 0.08) -> np.ndarray:
-    """Points (object frame) covering the Panda hand that holds an object at ``obj_in_tcp``
-    (the object's pose in the TCP frame): the fingers, the hand (20 cm along the closing axis
-    y) and the wrist flange above it, their edges sampled every 1 cm; TCP z points from the
-    hand to the fingertips."""
+def gripper_points(obj_in_tcp: Pose, width: float = 0.08, robot: Any = None) -> np.ndarray:
+    """Points (object frame) covering the hand that holds an object at ``obj_in_tcp`` (the
+    object's pose in the TCP frame): the fingers and the robot description's hand parts (the
+    Panda's: the hand, 20 cm along the closing axis y, and the wrist flange above it), their
+    edges sampled every 1 cm; TCP z points from the hand to the fingertips."""
     from pbd_bt.execute.sim.geometry import Part
     from pbd_bt.execute.sim.pouring import part_points
-    hw = min(max(width, 0.0), 0.08) / 2 + 0.012
-    parts = [Part("box", Pose.from_pq([0, 0, -0.0225]), half_size=(0.014, hw, 0.0275)),   # fingers
-             Part("box", Pose.from_pq([0, 0, -0.0825]), half_size=(0.036, 0.108, 0.035)),  # hand
-             Part("cylinder", Pose.from_pq([0, 0, -0.14]), radius=0.045, half_height=0.025)]  # flange
+    if robot is None:
+        from pbd_bt.execute.sim.robots import get_robot
+        robot = get_robot("panda")
+    g = robot.gripper
+    hw = min(max(width, 0.0), g.max_width) / 2 + 0.012
+    zc, hx, hz = g.finger_box
+    parts = [Part("box", Pose.from_pq([0, 0, zc]), half_size=(hx, hw, hz))] + list(g.hand_parts)
     pts = np.vstack([part_points(p, 0.01) for p in parts])
     return obj_in_tcp.inv().apply(pts)
 
@@ -170,12 +173,18 @@ class SimJob:
         self._gen: Generator[None, None, JobResult] | None = None
 
     # -- the contract
+    def _run_from_stand(self) -> Generator[None, None, JobResult]:
+        """A mobile robot first takes its stand for this job (:mod:`~pbd_bt.execute.sim.robots.stand`)."""
+        if self.world.stand is None:
+            return (yield from self.run())
+        return (yield from self.world.stand.run(self))
+
     def poll(self) -> JobResult:
         if self.done:
             assert self.result is not None
             return self.result
         if self._gen is None:
-            self._gen = self.run()
+            self._gen = self._run_from_stand()
         steps = 0
         try:
             while steps < self.world.steps_per_poll:
@@ -207,9 +216,9 @@ class SimJob:
         self.env.controller = None
         # Hold the arm where it is.
         q = self.env.qpos()
-        self.env.arm_target = q[:7].copy()
-        self.env.arm_vel_target = np.zeros(7)
-        self.env.arm_torque_ff = np.zeros(7)
+        self.env.arm_target = q[: self.env.dof].copy()
+        self.env.arm_vel_target = np.zeros(self.env.dof)
+        self.env.arm_torque_ff = np.zeros(self.env.dof)
         self._finish(JobResult.failure(FailureReason.INTERNAL, "cancelled", **self._metrics()), status="cancelled")
 
     # -- internals
@@ -242,8 +251,8 @@ class SimJob:
         """Leave the robot in a safe state after a failure (hold position)."""
         self.env.controller = None
         q = self.env.qpos()
-        self.env.arm_target = q[:7].copy()
-        self.env.arm_vel_target = np.zeros(7)
+        self.env.arm_target = q[: self.env.dof].copy()
+        self.env.arm_vel_target = np.zeros(self.env.dof)
 
     def port(self, name: str) -> Any:
         """The :class:`~pbd_bt.skill.base.Port` ``name`` of this job's skill (the registered skill of
@@ -296,7 +305,7 @@ class SimJob:
             self.world.planning_wall_s += dt
 
     def arm_q(self) -> np.ndarray:
-        return self.env.qpos()[:7].copy()
+        return self.env.qpos()[: self.env.dof].copy()
 
     def time_path(self, path: np.ndarray, *, stretch_to: float | None = None,
               limits: Limits | None = None) -> TimedPath:
@@ -334,8 +343,8 @@ class SimJob:
                 e.arm_torque_ff = TAU[k]
             else:
                 e.arm_target = q_end
-                e.arm_vel_target = np.zeros(7)
-                e.arm_torque_ff = np.zeros(7)
+                e.arm_vel_target = np.zeros(env.dof)
+                e.arm_torque_ff = np.zeros(env.dof)
 
         env.controller = ctrl
         try:
@@ -349,20 +358,21 @@ class SimJob:
                 if world.held is not None and n % 4 == 0 and world.grasp_drift() > 0.02:
                     raise JobFailed(FailureReason.GRASP_LOST, f"{world.held} slipped out of the gripper while moving")
                 if t >= tp.duration - 1e-9:
-                    q = env.qpos()[:7]
-                    qd = env.qvel()[:7]
+                    q = env.qpos()[: env.dof]
+                    qd = env.qvel()[: env.dof]
                     err = float(np.max(np.abs(q - q_end)))
                     # Arrived: within SETTLE_Q and still, or within 1 mrad (a held container of
                     # particles can keep the arm trembling at ~0.05 rad/s, 0.5 mrad amplitude).
                     vel = float(np.max(np.abs(qd)))
-                    if (err < SETTLE_Q and vel < SETTLE_QD) or (err < 1e-3 and vel < 3 * SETTLE_QD) \
+                    tol = max(SETTLE_Q, world.robot.settle_tolerance)
+                    if (err < tol and vel < SETTLE_QD) or (err < 1e-3 and vel < 3 * SETTLE_QD) \
                             or t >= tp.duration + SETTLE_MAX_S:
                         break
         finally:
             env.controller = None
             env.arm_target = q_end.copy()
-            env.arm_vel_target = np.zeros(7)
-            env.arm_torque_ff = np.zeros(7)
+            env.arm_vel_target = np.zeros(env.dof)
+            env.arm_torque_ff = np.zeros(env.dof)
         executed = env.time - t0
         self.metrics["executed_duration_s"] += executed
         if transit:
@@ -380,13 +390,13 @@ class SimJob:
     def move_gripper(self, width: float, max_s: float = 0.6) -> Generator[None, None, float]:
         """Drive both fingers to ``width``/2 each; wait until they stop (or ``max_s``)."""
         env = self.env
-        env.gripper_target = float(np.clip(width / 2.0, 0.0, 0.04))
+        env.gripper_target = float(np.clip(width / 2.0, 0.0, env.gripper_open))
         t0 = env.time
         while True:
             self.world.step()
             yield
             t = env.time - t0
-            v = np.max(np.abs(env.qvel()[7:]))
+            v = np.max(np.abs(env.qvel()[env.dof:]))
             if (t > 0.12 and v < 0.005) or t >= max_s:
                 break
         return env.time - t0

@@ -231,11 +231,11 @@ class GraspJob(SimJob):
             room = min(pl.limit_room(q) for q in np.vstack([app, lift]))
             score = cand.cost + 3.0 * max(0.0, 0.4 - room)
             if obj.spec.contents is not None:
-                # A container will be tilted (mostly a wrist roll or pitch): keep the wrist's
-                # joints 5 and 7 near the middle of their ranges.
+                # A container will be tilted (mostly a wrist roll or pitch): keep the roll joints
+                # (the Panda's 5 and 7) near the middle of their ranges.
                 qg = app[-1]
-                mid, half = (pl.qmin[:7] + pl.qmax[:7]) / 2, (pl.qmax[:7] - pl.qmin[:7]) / 2
-                score += 0.6 * float(((qg[4] - mid[4]) / half[4]) ** 2 + ((qg[6] - mid[6]) / half[6]) ** 2)
+                mid, half = (pl.lo + pl.hi) / 2, (pl.hi - pl.lo) / 2
+                score += 0.6 * sum(float(((qg[i] - mid[i]) / half[i]) ** 2) for i in w.robot.roll_joints)
             if DEBUG:
                 print("grasp candidate", cand.kind, np.round(cand.approach, 2), np.round(cand.tcp.p, 3),
                       "cost", round(cand.cost, 3), "room", round(room, 3), "score", round(score, 3),
@@ -259,7 +259,7 @@ class GraspJob(SimJob):
         self.phase = "close"
         yield from self.move_gripper(0.0, max_s=0.5)
         left, right = self.env.finger_contacts(name)
-        width = float(np.sum(self.env.qpos()[7:]))
+        width = float(np.sum(self.env.qpos()[self.env.dof:]))
         self.metrics["finger_width_m"] = round(width, 5)
         if not (left and right) or width < 0.002:
             yield from self.move_gripper(0.08, max_s=0.4)
@@ -293,7 +293,7 @@ class GraspJob(SimJob):
         except JobFailed:
             # A failed grasp leaves the hand empty (so a retry starts clean): let go.
             w.detach()
-            self.env.gripper_target = 0.04
+            self.env.gripper_target = self.env.gripper_open
             raise
         up = f", turned upright from {self.metrics['uprighted_from_deg']:.0f} deg" if "uprighted_from_deg" in self.metrics else ""
         return JobResult.success(f"holding {name} ({cand.kind} grasp{up})")

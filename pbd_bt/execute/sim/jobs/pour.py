@@ -155,7 +155,7 @@ class PourJob(SimJob):
                 tilts.append(t)
         # The hand moves with the source: its fingers and palm must clear the table and the
         # target's rim as well while the source tilts.
-        hand_pts = gripper_points(g_in_tcp, float(np.sum(env.qpos()[7:])))
+        hand_pts = gripper_points(g_in_tcp, float(np.sum(env.qpos()[env.dof:])), w.robot)
         cands = []
         for j, th in enumerate(tilts):
             batch = []

@@ -12,9 +12,10 @@ from __future__ import annotations
 from pbd_bt.execute.sim.robots.description import (BaseSpec, DriveGains, GripperSpec, HeadSpec, Mount,
                                                    RobotDescription, RobotFiles)
 from pbd_bt.execute.sim.robots.registry import (ENTRY_POINT_GROUP, REGISTRY, RobotPluginError,
-                                                RobotRegistrationError, UnknownRobotError, get_robot,
-                                                register_robot, robot_names)
+                                                RobotRegistrationError, RobotRegistry, UnknownRobotError,
+                                                get_robot, register_robot, robot_names)
 
 __all__ = ["BaseSpec", "DriveGains", "ENTRY_POINT_GROUP", "GripperSpec", "HeadSpec", "Mount", "REGISTRY",
-           "RobotDescription", "RobotFiles", "RobotPluginError", "RobotRegistrationError", "UnknownRobotError",
+           "RobotDescription", "RobotFiles", "RobotPluginError", "RobotRegistrationError", "RobotRegistry",
+           "UnknownRobotError",
            "get_robot", "register_robot", "robot_names"]

@@ -38,11 +38,12 @@ class UnknownRobotError(InputError):
 class RobotRegistry:
     """Name -> robot description (or a factory, called on the first lookup); thread-safe."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, discover: bool = True) -> None:
+        """``discover=False``: no entry points (a registry holding only what is registered)."""
         self._robots: dict[str, RobotSource] = {}
         self._origins: dict[str, str] = {}
         self._lock = threading.RLock()
-        self._plugins_loaded = False
+        self._plugins_loaded = not discover
 
     def register(self, robot: RobotSource, name: str | None = None, *, override: bool = False,
                  origin: str | None = None) -> RobotSource:
@@ -98,6 +99,15 @@ class RobotRegistry:
     def origin(self, name: str) -> str:
         self.ensure_plugins()
         return self._origins.get(name, "")
+
+    def load_plugins(self) -> list[str]:
+        """Discover the entry points again (e.g. after a plugin was put on ``sys.path``); returns
+        the names added."""
+        with self._lock:
+            before = set(self._robots)
+            self._plugins_loaded = False
+            self.ensure_plugins()
+            return sorted(set(self._robots) - before)
 
     def ensure_plugins(self) -> None:
         with self._lock:

@@ -15,7 +15,8 @@ Else stand-off candidates beside the table are scored:
   then the shortest drive.
 
 No candidate reaches every target: the job fails with ``out_of_reach`` (a typed reason, before
-anything moves). The drive (:meth:`StandPlanner.drive`): back away from the edge to a ring
+anything moves). A job that still finds no IK or path from the chosen stand before its arm
+moved rejects that stand and runs again from the next best (:meth:`StandPlanner.run`). The drive (:meth:`StandPlanner.drive`): back away from the edge to a ring
 around the table, along the ring, in toward the new stand; each leg a straight planar line
 (x, y, yaw) timed by TOPP-RA under the base's limits and tracked by the base joints' PD drives.
 The arm keeps its configuration while the base drives; if the arm (or what it holds) would hit
@@ -47,6 +48,9 @@ RING = 0.62
 #: number of feasible ones after which the search stops.
 MAX_CHECKED = 30
 ENOUGH_FEASIBLE = 5
+#: Most stands one job tries (a job that finds no IK / path from one stand before moving the
+#: arm is run again from the next best).
+MAX_STANDS = 3
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,9 @@ class StandPlanner:
         self.drive_time_s = 0.0
         self.log: list[dict[str, Any]] = []
         self._reach_cache: dict[tuple, bool] = {}
+        #: (stand, target) pairs a job failed at (no IK / no path): not tried again
+        self._rejected: set[tuple] = set()
+        self._last: tuple[Pose, list[ReachTarget]] | None = None
 
     # ------------------------------------------------------------------ candidates
     def candidates(self, toward: np.ndarray) -> list[Pose]:
@@ -169,6 +176,7 @@ class StandPlanner:
         if t.kind == "grasp" and t.name in w.env.objects:
             from pbd_bt.execute.sim.jobs.grasp import grasp_candidates
             o = w.env.objects[t.name]
+            # (the grasp job also needs its stand-off pose 8 cm back: a failure there rejects the stand)
             return [c.tcp for c in grasp_candidates(o.geometry, o.pose(), np.asarray(base.p[:2]))[:10]]
         if t.kind in ("spot", "over") and g is not None and w.held is not None:
             held = w.env.objects[w.held]
@@ -189,7 +197,18 @@ class StandPlanner:
         return [side, top]
 
     def reaches_all(self, base: Pose, targets: Iterable[ReachTarget]) -> bool:
-        return all(self.reaches(base, t) for t in targets)
+        return all(self._key(base, t) not in self._rejected and self.reaches(base, t) for t in targets)
+
+    @staticmethod
+    def _key(base: Pose, t: ReachTarget) -> tuple:
+        return (round(float(base.p[0]), 3), round(float(base.p[1]), 3), t.name, t.kind)
+
+    def reject_last(self) -> None:
+        """The job planned from this stand failed for want of IK or a path: the stand does not
+        count as reaching its targets any more (a retry chooses another)."""
+        if self._last is not None:
+            base, targets = self._last
+            self._rejected.update(self._key(base, t) for t in targets)
 
     def choose(self, targets: list[ReachTarget]) -> Pose:
         """The best stand-off for ``targets`` (see the module docstring); :class:`OutOfReach`."""
@@ -228,6 +247,27 @@ class StandPlanner:
         return best[1]
 
     # ------------------------------------------------------------------ the step before a job
+    def run(self, job: Any) -> Generator[None, None, Any]:
+        """Run ``job`` from a stand that reaches its targets: take the stand (:meth:`prepare`),
+        run the job; if it fails for want of IK or a path before the arm moved, that stand does
+        not reach after all: try the next best (at most :data:`MAX_STANDS` in all)."""
+        from pbd_bt.execute.sim.jobs.base import JobFailed
+        from pbd_bt.execute.world import FailureReason
+
+        for attempt in range(MAX_STANDS):
+            yield from self.prepare(job)
+            moves = job.metrics.get("motions", 0)
+            try:
+                return (yield from job.run())
+            except JobFailed as f:
+                if f.reason not in (FailureReason.NO_IK, FailureReason.NO_PATH):
+                    raise
+                self.reject_last()
+                if job.metrics.get("motions", 0) != moves or attempt == MAX_STANDS - 1:
+                    raise
+                self.log.append({"job": job.skill, "leaf": self.world.current_leaf, "rejected": f.reason.value,
+                                 "message": f.message[:160]})
+
     def prepare(self, job: Any) -> Generator[None, None, None]:
         """Before ``job`` runs: stay if the stand reaches its targets, else choose and drive."""
         from pbd_bt.execute.sim.jobs.base import JobFailed
@@ -240,6 +280,7 @@ class StandPlanner:
         w.sync_planner()
         here = w.env.base_pose
         if self.at_table and self.reaches_all(here, targets):
+            self._last = (here, targets)
             self._look(targets)
             return
         job.phase = "stand"
@@ -248,6 +289,7 @@ class StandPlanner:
         except OutOfReach as e:
             raise JobFailed(FailureReason.OUT_OF_REACH, f"{job.skill}: {e}") from None
         yield from self.drive(job, goal)
+        self._last = (w.env.base_pose, targets)
         self._look(targets)
 
     def _look(self, targets: list[ReachTarget]) -> None:
@@ -332,10 +374,12 @@ class StandPlanner:
         b = self.robot.base
         lim = Limits(np.array([b.vel[0], b.vel[0], b.vel[1]]), np.array([b.acc[0], b.acc[0], b.acc[1]]))
         t0 = env.time
+        optimum = 0.0
         for qa, qb in zip(pts[:-1], pts[1:]):
             if np.max(np.abs(qb - qa)) < 1e-6:
                 continue
             tp = job.timed_plan(time_parametrize, np.array([qa, qb]), lim)
+            optimum += tp.optimum
             dt = env.timestep
             n = int(math.ceil(tp.duration / dt)) + 1
             ts = (np.arange(n) + 1) * dt
@@ -357,10 +401,16 @@ class StandPlanner:
         w.sync_planner()
         self.at_table = True
         self.drives += 1
-        self.drive_time_s += env.time - t0
-        self.log.append({"job": job.skill, "stand": [round(float(v), 3) for v in env.base_q()],
-                         "drive_s": round(env.time - t0, 3)})
-        job.metrics["base_drive_s"] = round(job.metrics.get("base_drive_s", 0.0) + env.time - t0, 6)
+        executed = env.time - t0
+        self.drive_time_s += executed
+        self.log.append({"job": job.skill, "leaf": w.current_leaf,
+                         "stand": [round(float(v), 3) for v in env.base_q()],
+                         "drive_s": round(executed, 3), "drive_optimum_s": round(optimum, 3)})
+        job.metrics["base_drive_s"] = round(job.metrics.get("base_drive_s", 0.0) + executed, 6)
+        job.metrics["base_drive_optimum_s"] = round(job.metrics.get("base_drive_optimum_s", 0.0) + optimum, 6)
+        # The drive is a timed motion like the arm's: it counts in executed ÷ TOPP-RA optimum.
+        w.transit_executed_s += executed
+        w.transit_optimum_s += optimum
 
     def _sweep_free(self, pts: list[np.ndarray], q_arm: np.ndarray) -> bool:
         """Whether the arm at ``q_arm`` (and what it holds) hits nothing while the base follows

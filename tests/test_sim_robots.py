@@ -1,0 +1,183 @@
+"""Robots as plugins (:mod:`pbd_bt.execute.sim.robots`): the registry with a robot from a test
+plugin, the Fetch's torso in its plans, a reach that needs the Fetch's base to move, and a typed
+failure for an object no stand-off reaches. Fixed seeds; about a minute on 2 cores."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pbd_bt.execute.world import FailureReason, JobStatus
+
+REPO = Path(__file__).resolve().parent.parent
+SCENES = REPO / "sim_scenes"
+PLUGINS = REPO / "tests" / "plugins"
+
+
+def run_job(w, skill, max_polls=8000, **params):
+    job = w.start(skill, params)
+    for _ in range(max_polls):
+        before = w.env.steps
+        res = job.poll()
+        assert w.env.steps - before <= w.steps_per_poll  # a poll never blocks for long
+        if res.status is not JobStatus.RUNNING:
+            return res
+    raise AssertionError(f"{skill} did not finish in {max_polls} polls")
+
+
+# ---------------------------------------------------------------------------------- registry
+
+
+def test_builtin_robots_come_through_the_entry_point_group():
+    from pbd_bt.execute.sim.robots import REGISTRY, get_robot, robot_names
+
+    assert {"panda", "fetch"} <= set(robot_names())
+    # Expect: both built-ins registered by the pbd_bt.robots entry points of this package
+    assert REGISTRY.origin("panda") == "pbd_bt.execute.sim.robots.panda:panda"
+    assert REGISTRY.origin("fetch") == "pbd_bt.execute.sim.robots.fetch:fetch"
+    panda, fetch = get_robot("panda"), get_robot("fetch")
+    assert panda.dof == 7 and not panda.mobile
+    assert fetch.dof == 8 and fetch.mobile and fetch.planning_joints[0] == "torso_lift_joint"
+    # Expect: the Fetch's limits are its own (URDF velocity, the vendor's accelerations), torso first
+    assert fetch.vel_limits[0] == pytest.approx(0.1) and fetch.acc_limits[0] == pytest.approx(0.5)
+    assert panda.vel_limits == pytest.approx((2.175,) * 4 + (2.61,) * 3)
+
+
+def test_registry_errors_are_typed():
+    from pbd_bt.errors import InputError
+    from pbd_bt.execute.sim.robots import (RobotPluginError, RobotRegistrationError, RobotRegistry, get_robot)
+    from pbd_bt.execute.sim.robots.panda import panda
+
+    reg = RobotRegistry(discover=False)  # sees only what the test registers
+    reg.register(panda())
+    assert reg.names() == ["panda"] and reg.get("panda").dof == 7
+    with pytest.raises(RobotRegistrationError, match="already registered"):
+        reg.register(panda, "panda")  # a factory under a taken name
+    with pytest.raises(RobotRegistrationError, match="needs a name"):
+        reg.register(panda)
+    with pytest.raises(RobotRegistrationError, match="neither"):
+        reg.register(42, "x")  # type: ignore[arg-type]
+    reg.register(panda, "wrong_name")
+    with pytest.raises(RobotPluginError, match="built a robot named 'panda'"):
+        reg.get("wrong_name")
+    with pytest.raises(InputError, match="unknown robot 'nosuch'"):
+        get_robot("nosuch")
+
+
+@pytest.fixture()
+def slow_panda_plugin(monkeypatch):
+    """The test plugin 'installed': tests/plugins on sys.path, entry points discovered again."""
+    from pbd_bt.execute.sim.robots import REGISTRY
+
+    monkeypatch.syspath_prepend(str(PLUGINS))
+    added = REGISTRY.load_plugins()
+    assert added == ["slow_panda"], added
+    yield REGISTRY.get("slow_panda")
+    REGISTRY.unregister("slow_panda")
+
+
+def test_a_plugin_robot_runs_the_jobs(slow_panda_plugin):
+    from pbd_bt.execute.sim.timing import Limits, time_parametrize
+    from pbd_bt.execute.sim.world import SimWorld
+
+    robot = slow_panda_plugin
+    assert robot.name == "slow_panda" and robot.vel_limits[0] == pytest.approx(2.175 / 2)
+    w = SimWorld(SCENES / "plant_watering.yaml", 0, robot="slow_panda")
+    w.record_motions = True
+    assert w.robot is robot and np.allclose(w.limits.vel, np.asarray(robot.vel_limits))
+    # Expect: the grasp job, written against the description only, works for the plugin robot
+    res = run_job(w, "grasp", object="watering_can")
+    assert res.status is JobStatus.SUCCESS, res.message
+    # Expect: its motions were timed under the plugin's limits: twice the Panda's time on the same path
+    m = max(w.motion_log, key=lambda m: m["optimum_s"])
+    fast = time_parametrize(m["waypoints"], Limits.of(__import__("pbd_bt.execute.sim.robots", fromlist=["x"])
+                                                     .get_robot("panda")))
+    assert m["optimum_s"] == pytest.approx(2.0 * fast.optimum, rel=0.05)
+
+
+def test_unknown_robot_on_the_command_line_is_exit_2(capsys):
+    from pbd_bt.cli import main
+
+    rc = main(["evaluate-sim", str(REPO / "trees" / "watering_plant.yaml"), "--scene",
+               str(SCENES / "plant_watering.yaml"), "--seeds", "1", "--robot", "nosuch", "--no-progress"])
+    assert rc == 2
+    assert "unknown robot 'nosuch'" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------- Fetch
+
+
+@pytest.fixture(scope="module")
+def fetch_world():
+    from pbd_bt.execute.sim.world import SimWorld
+
+    w = SimWorld(SCENES / "plant_watering.yaml", 0, robot="fetch")
+    w.record_motions = True
+    return w
+
+
+def test_fetch_reach_needs_the_base_to_move_and_the_torso_moves(fetch_world):
+    from pbd_bt.execute.sim.robots.stand import reach_targets
+
+    w = fetch_world
+    start = w.env.base_q().copy()
+    target = reach_targets(w, {"object": "watering_can"})
+    assert [t.kind for t in target] == ["grasp"]
+    # Expect: from where the Fetch starts (0.6 m back from the table) the can is out of reach
+    assert not w.stand.reaches_all(w.env.base_pose, target)
+    res = run_job(w, "grasp", object="watering_can")
+    assert res.status is JobStatus.SUCCESS, res.message
+    # Expect: the base drove to a stand-off beside the table (a planar motion, timed and tracked)
+    moved = w.env.base_q()
+    assert np.linalg.norm(moved[:2] - start[:2]) > 0.2 and res.metrics["base_drive_s"] > 0.5
+    assert abs(moved[0] - w.env.base_target[0]) < 2e-3 and abs(moved[1] - w.env.base_target[1]) < 2e-3
+    assert w.stand.reaches_all(w.env.base_pose, target)
+    # Expect: torso and arm moved together: the torso joint changes along a planned path
+    torso = [np.ptp(m["waypoints"][:, 0]) for m in w.motion_log]
+    assert max(torso) > 0.02, torso
+    # Expect: executed time within 5 % of TOPP-RA's optimum (torso included)
+    assert res.metrics["executed_duration_s"] <= 1.05 * res.metrics["topp_optimum_s"] + 0.05
+    assert w.held_object() == "watering_can" and w.env.object_pose("watering_can").p[2] > 0.05
+
+
+def test_fetch_pours_from_its_stand(fetch_world):
+    w = fetch_world
+    if w.held_object() != "watering_can":
+        pytest.fail("the grasp test must run first (module order)")
+    res = run_job(w, "pour", object="watering_can", target="plant", tilt_angle=110.0, duration=1.5)
+    assert res.status is JobStatus.SUCCESS, res.message
+    assert res.metrics["transfer_fraction"] >= 0.6
+
+
+UNREACHABLE = """\
+format: pbd_bt.scene/1
+name: far_cup
+description: A cup in the middle of a 2.6 m table, out of any arm's reach from its edges.
+build:
+  table: {size: [2.6, 2.6]}
+  robot: {model: panda, base: [-1.2, 0.0]}
+  objects:
+    cup: {class: Cup, shape: cup, size: {radius: 0.035, height: 0.09}, mass: 0.2}
+init:
+  objects:
+    cup: {position: [0.2, 0.0]}
+"""
+
+
+@pytest.mark.parametrize("robot, reason", [("fetch", FailureReason.OUT_OF_REACH), ("panda", FailureReason.NO_IK)])
+def test_unreachable_object_fails_with_a_typed_reason(tmp_path, robot, reason):
+    from pbd_bt.execute.sim.world import SimWorld
+
+    scene = tmp_path / "far_cup.yaml"
+    scene.write_text(UNREACHABLE)
+    w = SimWorld(scene, 0, robot=robot, known_classes=["Cup"])
+    # Expect: no motion at all, a typed reason naming the object
+    res = run_job(w, "grasp", object="cup")
+    assert res.status is JobStatus.FAILURE and res.reason is reason, (res.reason, res.message)
+    assert "cup" in res.message
+    if robot == "fetch":
+        assert "no stand-off beside the table reaches cup" in res.message
+        assert w.stand.drives == 0 and res.metrics["motions"] == 0
