@@ -21,6 +21,9 @@ mani_skill, torch), perception backend (mediapipe) or owlready2 is imported unti
 
 from __future__ import annotations
 
+import importlib
+import inspect
+import types
 from typing import TYPE_CHECKING, Any
 
 from pbd_bt.errors import InputError, PbdBtError
@@ -29,10 +32,8 @@ __version__ = "0.1.0"
 
 #: public name -> (module, attribute): resolved lazily by __getattr__
 _LAZY: dict[str, tuple[str, str]] = {
-    # the pipeline, stage by stage
-    "observe": ("pbd_bt.pipeline", "observe"),
+    # the pipeline, stage by stage (observe and recognise: the callable stage packages, below)
     "load_demo": ("pbd_bt.pipeline", "load_demo"),
-    "recognise": ("pbd_bt.pipeline", "recognise"),
     "load_actions": ("pbd_bt.pipeline", "load_actions"),
     "compile_actions": ("pbd_bt.pipeline", "compile_actions"),
     "load_tree": ("pbd_bt.pipeline", "load_tree"),
@@ -50,7 +51,7 @@ _LAZY: dict[str, tuple[str, str]] = {
     "TreeSpec": ("pbd_bt.tree.spec", "TreeSpec"),
 }
 
-__all__ = ["__version__", "PbdBtError", "InputError", *_LAZY]
+__all__ = ["__version__", "PbdBtError", "InputError", "observe", "recognise", *_LAZY]
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from pbd_bt.execute.parallel import evaluate, evaluate_batch
@@ -61,13 +62,32 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, eagerly
     from pbd_bt.tree.spec import TreeSpec
 
 
+class _StageModule(types.ModuleType):
+    """A stage package that is also its stage's function: ``pb.observe(video)`` calls
+    :func:`pbd_bt.pipeline.observe` while ``pbd_bt.observe.video`` stays the package's module.
+
+    (The names of the stage packages ``observe`` and ``recognise`` are the API's verbs; Python
+    binds an imported subpackage as an attribute of its parent, so a plain function of that name
+    would be replaced the moment the package is first imported.)"""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module("pbd_bt.pipeline"), self.__name__.rsplit(".", 1)[1])(*args, **kwargs)
+
+
+for _stage in ("observe", "recognise"):
+    # both packages' __init__ are docstrings only: importing them here costs nothing
+    _module = importlib.import_module(f"pbd_bt.{_stage}")
+    _module.__class__ = _StageModule
+    _function = getattr(importlib.import_module("pbd_bt.pipeline"), _stage)
+    _module.__signature__ = inspect.signature(_function)  # type: ignore[attr-defined]
+del _stage, _module, _function
+
+
 def __getattr__(name: str) -> Any:
     try:
         module, attr = _LAZY[name]
     except KeyError:
         raise AttributeError(f"module 'pbd_bt' has no attribute {name!r}") from None
-    import importlib
-
     value = getattr(importlib.import_module(module), attr)
     globals()[name] = value  # resolve once
     return value

@@ -10,9 +10,11 @@ annotations are rendered as written in the source (``from __future__ import anno
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import inspect
 import re
 import sys
+import types
 from typing import Any
 
 #: the example the README shows; tests/test_api.py runs it (from docs/api.md) in a fresh folder
@@ -56,7 +58,9 @@ _HEADER = """\
 `import pbd_bt as pb` gives the pipeline as functions: each stage takes the previous stage's
 typed value (or its file) and returns the next one. The import is light: the functions and
 types resolve on first use (`sapien`, `mani_skill`, `torch`, `mediapipe` and `owlready2` are
-imported only by the stage that needs them), and the package ships `py.typed`.
+imported only by the stage that needs them), and the package ships `py.typed`. (`pb.observe`
+and `pb.recognise` are the stage packages `pbd_bt.observe` / `pbd_bt.recognise` themselves,
+made callable: calling one calls its stage function below.)
 
     video ──observe──▶ Demonstration ──recognise──▶ ActionSequence ──compile_actions──▶ TreeSpec ──run_tree──▶ report
 
@@ -180,7 +184,10 @@ def render() -> str:
         out.append(f"## {title}")
         out.append("")
         for name in names:
-            out.extend(_entry(name, getattr(pbd_bt, name)))
+            obj = getattr(pbd_bt, name)
+            if isinstance(obj, types.ModuleType):  # a callable stage package: its function
+                obj = getattr(importlib.import_module("pbd_bt.pipeline"), name)
+            out.extend(_entry(name, obj))
             documented.add(name)
     missing = sorted(set(pbd_bt.__all__) - documented - {"__version__"})
     if missing:  # a public name without a place in the docs is a bug of this generator's table

@@ -28,6 +28,21 @@ def test_import_is_light_and_names_resolve_lazily():
     assert int(out[1]) >= 16 and out[2] == "True"
 
 
+def test_stage_verbs_survive_importing_the_stage_packages():
+    """pb.observe / pb.recognise stay callable after pbd_bt.observe.* / pbd_bt.recognise.* are
+    imported (Python binds a subpackage onto its parent's attribute of the same name)."""
+    import inspect
+
+    import pbd_bt as pb
+    import pbd_bt.observe.demonstration  # noqa: F401
+    import pbd_bt.recognise.params  # noqa: F401
+    from pbd_bt import pipeline
+
+    assert callable(pb.observe) and callable(pb.recognise)
+    assert inspect.signature(pb.recognise) == inspect.signature(pipeline.recognise)
+    assert pb.observe.demonstration.Demonstration is pb.Demonstration
+
+
 def test_unknown_attribute_is_an_attribute_error():
     import pbd_bt
 
