@@ -141,3 +141,11 @@ def test_batch_missing_tree_names_its_line(tmp_path):
 
 def test_jobs_must_be_positive(tree_file):
     assert main(["evaluate-sim", str(tree_file), "--scene", str(SCENE), "--jobs", "0"]) == 2
+
+
+def test_batch_with_an_unknown_robot_fails_before_running(tmp_path):
+    p = tmp_path / "b.yaml"
+    p.write_text(f"format: pbd_bt.batch/1\ntrees: [{REPO / 'trees' / 'watering_plant.yaml'}]\n"
+                 f"scenes: [{SCENE}]\nrobots: [panda, nao]\nseeds: 1\n")
+    assert main(["evaluate-batch", str(p), "-o", str(tmp_path / "out.json")]) == 2
+    assert not (tmp_path / "out.json").exists()

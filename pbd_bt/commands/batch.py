@@ -39,8 +39,14 @@ def cmd_evaluate_batch(args: argparse.Namespace) -> int:
     spec = load_batch(args.batch)
     from pbd_bt.tree import load_any
 
-    for t in spec.trees:  # bad trees fail here, before any simulation
+    for t in spec.trees:  # bad trees and unknown robots fail here, before any simulation
         load_any(t)
+    if any(r is not None for r in spec.robots):
+        from pbd_bt.execute.sim.robots import get_robot
+
+        for r in spec.robots:
+            if r is not None:
+                get_robot(r)
     res = evaluate_batch(spec, jobs=args.jobs, ray=args.ray, progress=not args.no_progress)
     table = res.markdown()
     print(table, end="")
