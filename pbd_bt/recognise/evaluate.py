@@ -334,6 +334,23 @@ def ontology_category(onto: Any) -> Callable[[str, str], bool]:
     return same
 
 
+def _unnumber_missing(t: TruthAction, objects: dict[str, Any]) -> TruthAction:
+    """A labelled instance id the demonstration does not contain (a truth file naming
+    ``whisk_4`` where the recording's only whisk is ``whisk_2``) cannot be matched by id: it is
+    compared by its class, like a descriptive name. Ids the demonstration has are kept."""
+    if not objects:
+        return t
+
+    def fix(name: str | None) -> str | None:
+        if name is None or name in objects:
+            return name
+        m = _NUM.match(name)
+        return m.group(1) if m and m.group(1) else name
+    import dataclasses
+    o, g = fix(t.object), fix(t.target)
+    return t if (o, g) == (t.object, t.target) else dataclasses.replace(t, object=o, target=g)
+
+
 def evaluate(pairs: Iterable[tuple[ActionSequence, Sequence[TruthAction], str]],
              resolve: Callable[[str], str | None] | None = None,
              actions: Iterable[str] | None = None, kin: Callable[[str, str], bool] | None = None,
@@ -343,7 +360,7 @@ def evaluate(pairs: Iterable[tuple[ActionSequence, Sequence[TruthAction], str]],
     keep = set(actions) if actions else None
     for seq, truth, name in pairs:
         p = [a for a in seq.actions if keep is None or a.action in keep]
-        t = [a for a in truth if keep is None or a.action in keep]
+        t = [_unnumber_missing(a, seq.objects) for a in truth if keep is None or a.action in keep]
         res.matches += match_actions(p, t, resolve, name, kin, category)
     return res
 
