@@ -202,3 +202,24 @@ def test_cli_recognise_something_else(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "recognise", str(_se()), "--video", "nope",
                         "-o", str(tmp_path / "b.json")], capture_output=True, text=True)
     assert r.returncode == 2 and "not in the file" in r.stderr and not (tmp_path / "b.json").exists()
+
+
+# -- the "Done when" on the development data ----------------------------------------------
+
+def test_something_else_dev_half_accuracy_per_kind():
+    root = require_shared(REPO.parent / "shared" / "data" / "something_else")
+    from pbd_bt.recognise.open_suites import format_something_else, run_something_else
+    res = run_something_else(root, baseline=False)
+    kinds = res["variants"]["improved"]["per_kind"]
+    assert {k: v["clips"] for k, v in kinds.items()} == {"pick": 4, "place": 16, "push/pull": 12}
+    for k, v in kinds.items():
+        assert v["accuracy"] >= 0.75, format_something_else(res)
+
+
+def test_motion_capture_dev_f1_per_action():
+    root = require_shared(REPO.parent / "shared" / "data" / "kit_bimacs_optitrack")
+    from pbd_bt.recognise.suite import run_suite
+    res = run_suite(root, baseline=False, progress=False)
+    per = res["variants"]["improved"]["per_action"]
+    for a in ("pick", "place", "pour"):
+        assert per[a]["f1"] >= 0.85, (a, per[a])
