@@ -67,6 +67,7 @@ def test_evaluate_sim_jobs_2_matches_serial(tree_file, serial, tmp_path):
     reports = sorted((tmp_path / "reports").glob("seed*.report.json"))
     assert [p.name for p in reports] == [f"seed{s:04d}.report.json" for s in SEEDS]
     assert json.loads(reports[0].read_text())["timeline"]["nodes"][0]["path"] == "grasp_can"
+    assert "grasp_can" in (tmp_path / "reports" / "seed0000.tree.svg").read_text()  # the picture beside
 
 
 def test_ray_local_cluster_matches_serial(tree_file, serial):

@@ -87,7 +87,9 @@ def cmd_demo(args) -> int:
     report_path = out / "watering_plant.report.json"
     report = run_tree_file(tree_path, scene, seed=args.seed, video=vid, report_path=report_path)
     print("\n".join("   " + line for line in report.summary().splitlines()))
-    print(f"   wrote {report_path}" + (f" and {vid}" if vid else ""))
+    from pbd_bt.view.picture import write_beside
+    picture = write_beside(report.to_json(), report_path)  # the tree with final statuses and counts
+    print(f"   wrote {report_path}, {picture.name}" + (f" and {vid}" if vid else ""))
     ok = bool(report.success) and recognised_ok is not False
     print(f"== {'SUCCESS' if ok else 'FAILURE'}: demonstration -> {len(seq.actions)} actions -> "
           f"{len(res.spec.root.children)}-step tree -> robot {'succeeded' if report.success else 'failed'}"

@@ -80,7 +80,8 @@ def run_record(rep: Any, seed: int, robot: str | None = None) -> dict[str, Any]:
 
 def run_episode(ep: Episode) -> dict[str, Any]:
     """Run one episode in this process; returns ``{"tree": name, "record": per-seed record}``
-    (and writes the report to ``ep.report_path`` when given). The unit of every executor."""
+    (and writes the report to ``ep.report_path`` when given, the status picture beside it).
+    The unit of every executor."""
     from pbd_bt.execute.sim.runner import run_tree_in_sim
 
     kwargs = dict(ep.options)
@@ -94,6 +95,9 @@ def run_episode(ep: Episode) -> dict[str, Any]:
     rep = run_tree_in_sim(ep.tree, ep.scene, ep.seed, remove=ep.remove, **kwargs)
     if ep.report_path is not None:
         rep.write(ep.report_path)
+        from pbd_bt.view.picture import write_beside
+
+        write_beside(rep.to_json(), ep.report_path)  # the tree with final statuses and counts
     return {"tree": rep.tree, "robot": getattr(rep, "robot", ep.robot), "record": run_record(rep, ep.seed, ep.robot)}
 
 
