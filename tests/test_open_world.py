@@ -223,3 +223,13 @@ def test_motion_capture_dev_f1_per_action():
     per = res["variants"]["improved"]["per_action"]
     for a in ("pick", "place", "pour"):
         assert per[a]["f1"] >= 0.85, (a, per[a])
+
+
+def test_a_hand_never_seen_gives_an_honest_empty_result(ontology):
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
+    demo, _ = make_demo(Script())
+    h = demo.hands["right"]
+    unseen = demo.with_(hands={"right": h.__class__("right", np.full_like(h.position, np.nan))})
+    for d in (demo.with_(hands={}), unseen, demo.with_(hands={}, objects={})):
+        assert recognise(d, ontology).sequence.actions == ()
