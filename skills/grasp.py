@@ -6,7 +6,7 @@ from typing import Any, Mapping
 
 from pbd_bt.execute.world import FailureReason, World
 
-from pbd_bt.skill.base import HAND_PORT, Port, Skill
+from pbd_bt.skill.base import HAND_PORT, OutputPort, Port, Skill
 from pbd_bt.skill.registry import register_skill
 
 
@@ -43,6 +43,9 @@ class Grasp(Skill):
              description="pre-grasp stand-off from the object along the approach"),
         Port("lift_height", float, default=0.10, unit="m", minimum=0.02, maximum=0.30,
              description="how far to lift the object after closing the gripper"),
+        OutputPort("grasp_pose", list[float], length=(7,), unit="m",
+                   description="the gripper (TCP) pose the grasp closed at: [x, y, z, qw, qx, "
+                               "qy, qz], world frame"),
     )
     failure_reasons = (FailureReason.OBJECT_MISSING, FailureReason.OBJECT_LOST, FailureReason.PRECONDITION,
                        FailureReason.NO_IK, FailureReason.NO_PATH,

@@ -506,7 +506,7 @@ def test_cli_skills_and_convert(tmp_path, capsys):
 
     assert main(["skills", "--format", "yaml"]) == 0
     data = yaml.safe_load(capsys.readouterr().out)
-    assert [s["name"] for s in data["skills"]][:3] == ["grasp", "place", "pour"]
+    assert {"grasp", "place", "pour", "locate"} <= {s["name"] for s in data["skills"]}
     assert main(["skills", "--format", "json"]) == 0
     assert json.loads(capsys.readouterr().out)["format"] == "pbd_bt.skills/1"
     xml_path, yaml_path = tmp_path / "t.xml", tmp_path / "t.yaml"

@@ -13,8 +13,13 @@ Success condition
     ``grasp`` -- the object exists, the hand is empty, no other hand holds it -> the hand holds it.
     ``place`` -- the hand holds the object (and ``target`` exists for ``next_to``/``on``) -> the
     hand is empty. ``pour`` -- the hand holds ``object`` and ``target`` exists -> recorded in
-    ``poured``. Any other registered skill (plugins such as ``stir``) succeeds when every object
-    port names an existing object.
+    ``poured``. ``locate`` -- the object exists -> its pose. Any other registered skill (plugins
+    such as ``stir``) succeeds when every object port names an existing object.
+Poses and outputs
+    Each object has a pose ``[x, y, z, qw, qx, qy, qz]`` (m; initially a 10 cm grid by name order
+    on a table at z = 0.05, upright); ``place`` with ``location: pose`` moves it there.
+    ``locate`` reports the pose as its ``pose`` output, ``grasp`` the gripper pose it closed at
+    (5 cm above the object, pointing down) as ``grasp_pose``.
 Failure injection
     ``fail={"grasp_watering_can": "grasp_lost"}`` -- keys are node names or skill names (a node
     name wins); values are a :class:`FailureReason` (value) or a mapping
@@ -112,7 +117,8 @@ class MockJob:
         if self.polls < self.ticks:
             return JobResult.running()
         message = self.world._apply_success(self)
-        return self._finish(JobResult.success(message, mock_ticks=self.polls))
+        return self._finish(JobResult.success(message, outputs=self.world.outputs_of(self),
+                                              mock_ticks=self.polls))
 
     def _finish(self, result: JobResult) -> JobResult:
         self.done = True
@@ -153,6 +159,9 @@ class MockWorld:
         for hand, obj in (held or {}).items():
             self.held[hand] = obj
         self.picked_from: dict[str, str] = {}
+        self.poses: dict[str, tuple[float, ...]] = {
+            name: (0.3 + 0.1 * (i % 5), -0.2 + 0.1 * (i // 5), 0.05, 1.0, 0.0, 0.0, 0.0)
+            for i, name in enumerate(sorted(self._objects))}
         self.placed: dict[str, str] = {}
         self.poured: list[tuple[str, str]] = []
         self.events: list[dict[str, Any]] = []
@@ -244,11 +253,29 @@ class MockWorld:
                      "on": f"on {p.get('target')}", "next_to": f"next to {p.get('target')}",
                      "pose": f"pose {list(p.get('pose') or ())}"}.get(location, str(location))
             self.placed[obj] = where
+            pose = p.get("pose")
+            if location == "pose" and pose and obj in self.poses:
+                old = self.poses[obj]
+                self.poses[obj] = tuple(pose) + tuple(old[len(pose):])
             return f"placed {obj!r} ({where})"
         if job.skill == "pour":
             self.poured.append((obj, p.get("target")))
             return f"poured {obj!r} into {p.get('target')!r}"
+        if job.skill == "locate":
+            return f"{obj!r} is at {[round(v, 3) for v in self.poses.get(obj, ())]}"
         return f"{job.skill} done"
+
+    def outputs_of(self, job: MockJob) -> dict[str, Any]:
+        """The output-port values of a finished job (see the task sheet)."""
+        obj = job.params.get("object")
+        pose = self.poses.get(obj) if isinstance(obj, str) else None
+        if pose is None:
+            return {}
+        if job.skill == "locate":
+            return {"pose": list(pose)}
+        if job.skill == "grasp":  # top-down: the TCP 5 cm above the object, z axis down
+            return {"grasp_pose": [pose[0], pose[1], pose[2] + 0.05, 0.0, 1.0, 0.0, 0.0]}
+        return {}
 
     def _apply_failure(self, job: MockJob, reason: FailureReason) -> None:
         hand = job.params.get("hand", "right")

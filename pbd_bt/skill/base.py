@@ -662,7 +662,7 @@ class Skill(py_trees.behaviour.Behaviour):
         for port in self.ports:
             if port.output:
                 continue
-            present, value, source = self._read_port(port)
+            present, value, source = self.read_port(port)
             if not present:
                 if port.has_default:
                     out[port.name] = port.default
@@ -681,7 +681,7 @@ class Skill(py_trees.behaviour.Behaviour):
                              "; ".join(f"{p.port}: {p.message}" if p.port else p.message for p in extra))
         return out
 
-    def _read_port(self, port: Port) -> tuple[bool, Any, str]:
+    def read_port(self, port: Port) -> tuple[bool, Any, str]:
         """``(present, value, where from)`` for one port; subclasses may read ports differently."""
         if port.name not in self.params:
             return False, None, "default"

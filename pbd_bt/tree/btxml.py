@@ -862,7 +862,7 @@ def _skill_adapter(cls: type[Skill]) -> type:
                             behaviour_class_name=behaviour_class_name)
         self.xml_attributes = dict(kwargs)
 
-    def _read_port(self: Any, port: Any) -> tuple[bool, Any, str]:
+    def read_port(self: Any, port: Any) -> tuple[bool, Any, str]:
         try:
             value = self.get_input(port.name)
             if isinstance(value, str) and port.type_name.startswith("list"):
@@ -873,9 +873,21 @@ def _skill_adapter(cls: type[Skill]) -> type:
         except Exception as exc:  # type mismatch, None values ...
             raise PortError(FailureReason.PRECONDITION, f"port {port.name!r}: {exc}") from None
 
+    def write_outputs(self: Any, values: Any) -> str | None:
+        # py_trees resolves where each output port is remapped to (its blackboard client)
+        for port in cls.ports:
+            if port.output and port.name in values:
+                ok, value, message = port.check(values[port.name])
+                if not ok:
+                    return f"output port {port.name!r}: {message}"
+                self.blackboard_client.set(port.name, list(value) if isinstance(value, tuple)
+                                           else value)
+        return None
+
     return type(f"{cls.__name__}XmlNode", (PortsMixin, cls),
                 {"INPUT_PORTS": inputs, "OUTPUT_PORTS": outputs, "__init__": __init__,
-                 "_read_port": _read_port, "__module__": __name__}, register=False)
+                 "read_port": read_port, "write_outputs": write_outputs,
+                 "__module__": __name__}, register=False)
 
 
 @functools.lru_cache(maxsize=None)
