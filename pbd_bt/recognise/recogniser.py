@@ -115,7 +115,7 @@ def parse_action_defs(text: str, path: str) -> list[ActionDef]:
             if k not in allowed:
                 raise err(f"unknown key {k!r}", k, f"one of {sorted(allowed)}")
         phase = spec.get("phase")
-        if phase not in PHASES:
+        if not isinstance(phase, str) or phase not in PHASES:
             raise err(f"phase {phase!r}", "phase", f"one of {list(PHASES)}")
 
         def role(key: str) -> RoleSpec | None:
@@ -139,20 +139,20 @@ def parse_action_defs(text: str, path: str) -> list[ActionDef]:
         if not isinstance(fc, list) or not isinstance(cov, dict):
             raise err("frame_constraints must be a list and coverage a mapping")
         for cid in list(fc) + list(cov):
-            if cid not in CONSTRAINTS or cid in ("C1", "C2", "C3", "C4"):
+            if not isinstance(cid, str) or cid not in CONSTRAINTS or cid in ("C1", "C2", "C3", "C4"):
                 raise err(f"unknown frame constraint {cid!r}", None,
                           f"one of {[c for c in CONSTRAINTS if c not in ('C1', 'C2', 'C3', 'C4')]}")
             needs_p = "p" in CONSTRAINTS[cid].roles
             if needs_p and tgt is None:
                 raise err(f"constraint {cid} needs a target role")
         for cid, frac in cov.items():
-            if not isinstance(frac, (int, float)) or not 0 <= frac <= 1:
+            if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not 0 <= frac <= 1:
                 raise err(f"coverage of {cid} must be a fraction 0..1", "coverage")
         if phase == "during_hold" and not fc and not cov:
             raise err("during_hold needs frame_constraints or coverage")
         mind = spec.get("min_duration_s", 0.0)
-        if not isinstance(mind, (int, float)) or mind < 0:
-            raise err("min_duration_s must be a non-negative number", "min_duration_s")
+        if isinstance(mind, bool) or not isinstance(mind, (int, float)) or not 0 <= mind <= 3600:
+            raise err("min_duration_s must be a number of seconds in 0..3600", "min_duration_s")
         out.append(ActionDef(str(name), phase, obj, tgt, tuple(fc), tuple(cov.items()), float(mind), path))
     return out
 
@@ -712,11 +712,9 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
         same_hand_others = [x for x in episodes if x.hand != ep.hand]
         accepted = [d for d in defs if d.object.accepts(info)]
         starts = [a for d in accepted if d.phase == "hold_start" and (a := _hold_start(fd, ep, d))]
-        if ep.end >= fd.n - 1:
-            # the clip ends while the object is held: the pick stands, its place was not seen
-            starts = [Action(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame,
-                             round(a.confidence * 0.9, 3), a.constraints + ("ends_holding",)) for a in starts]
+        first_of_ep = len(actions)
         actions += starts
+        ends_holding = False
         for d in accepted:
             if d.phase == "hold_end":
                 # a place ends a pick: without one in this hold (the object was already moving
@@ -731,10 +729,17 @@ def recognise(demo: Demonstration, ontology=None, params: Params | None = None, 
                 if a:
                     actions.append(a)
                 else:
+                    ends_holding |= why == "demonstration ends while holding"
                     rejected.append({"action": d.name, "hand": ep.hand, "object": ep.obj,
                                      "frames": [ep.start, ep.end], "why": why})
             elif d.phase == "during_hold":
                 actions.extend(_during(fd, ep, d, same_hand_others))
+        if ends_holding:
+            # the clip ends while the object is held: the pick stands, its place was not seen
+            for i in range(first_of_ep, first_of_ep + len(starts)):
+                a = actions[i]
+                actions[i] = Action(a.action, a.hand, a.object, a.target, a.start_frame, a.end_frame,
+                                    round(a.confidence * 0.9, 3), a.constraints + ("ends_holding",))
     actions = _partition_episodes(actions, episodes)
     # map positions back to the input's own frame indices
     fr = demo.frames
