@@ -493,7 +493,7 @@ def parse_scene(text: str, path: str = "<string>", *, known_classes: Iterable[st
             raise ctx.err(f"unknown ontology class {cls!r} for {oname}", o.line_of("class"),
                           expected=("one of " + ", ".join(near)) if near else "an ontology class name")
         shape = o["shape"]
-        if shape not in SHAPE_KEYS:
+        if not isinstance(shape, str) or shape not in SHAPE_KEYS:
             raise ctx.err(f"unknown shape {shape!r}", o.line_of("shape"), expected=", ".join(SHAPE_KEYS))
         size = ctx.mapping(o.get("size", LDict()), f"{where}.size", o.line_of("size"))
         ctx.keys(size, SHAPE_KEYS[shape], f"{where}.size")
