@@ -233,3 +233,27 @@ def test_a_hand_never_seen_gives_an_honest_empty_result(ontology):
     unseen = demo.with_(hands={"right": h.__class__("right", np.full_like(h.position, np.nan))})
     for d in (demo.with_(hands={}), unseen, demo.with_(hands={}, objects={})):
         assert recognise(d, ontology).sequence.actions == ()
+
+
+def test_close_up_lift_toward_the_camera_and_release_without_a_table(ontology):
+    from pbd_bt.observe.something_else import load_something_else
+    from pbd_bt.recognise.recogniser import recognise
+    pick = recognise(load_something_else(_se(), "7194"), ontology).sequence.actions  # 47: stapler
+    assert [(a.action, a.object) for a in pick] == [("pick", "obj0")]
+    put = recognise(load_something_else(_se(), "2114"), ontology).sequence.actions   # 105: no table
+    assert [(a.action, a.object) for a in put] == [("place", "obj0")]
+    assert "support" in put[0].constraints and "C11" not in put[0].constraints
+
+
+def test_cli_names_rename_objects_and_record_the_mapping(tmp_path):
+    out = tmp_path / "d.demo.json"
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "import", str(_se()), "--video", "7504",
+                        "--names", "obj0=wrist watch", "-o", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    meta = json.loads(out.read_text())["meta"]
+    assert meta["name_mappings"]["obj0"]["name"] == "wrist watch"
+    assert meta["name_mappings"]["obj0"]["class"] == "HandledObject" and "watch.n.01" in meta["name_mappings"]["obj0"]["path"]
+    assert "wrist watch" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "import", str(_se()), "--video", "7504",
+                        "--names", "nothing=x", "-o", str(tmp_path / "e.demo.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "no object" in r.stderr
