@@ -30,17 +30,29 @@ hand's box: an object seen only inside the hand starts nothing), must not be the
 by :class:`~pbd_bt.observe.tracker.IoUTracker`, which also carries a lost held object with the
 hand and re-finds it.
 
-A track becomes a *discovered object* only when it was handled: a hand touched it on at least
-``min_hand_rows`` rows and it moved, relative to the scene, by at least ``min_travel`` of the
-hand's size. Each has a box per frame, its rest footprint before the pick (``rest_before``: the
-median box of its first still rows) and after the place (``rest_after``), and its appearance (a
-hue-saturation histogram from the frames it was seen apart from the hand, kept to re-find it:
-after the tracker loses it, a still box of the same appearance where it was put down continues
-it). It is named by the class of the detector boxes that overlap it (IoU >= ``name_iou`` on at
-least ``name_min_votes`` rows, scores >= the detector's start threshold, the majority class)
-when there are any, else it is ``object`` (instances ``object_1``, ``object_2``, ...). A
-discovered object that coincides with a track the detector already made is that track (no
-second instance); its rows the detector track lacks are filled from discovery.
+Tracks are cut where the box changes identity (its area jumps: the tracker handed the hand's
+surroundings on to the object the hand reached). A track becomes a *discovered object* only when
+it was handled and existed apart from the hand:
+
+* a hand touched it on at least ``min_hand_rows`` rows and it moved, relative to the scene, by at
+  least ``min_travel`` of the hand's size;
+* *change where it stood*: its first footprint differs once it has left, or its last footprint
+  differs from before it came, by at least ``min_footprint_change`` of the footprint's pixels
+  (compared between two stored frames, hands and arms masked out in both, the camera's motion
+  compensated) — an arm, a sleeve or a shadow leaves the table as it was;
+* it begins where it verifiably stood (that footprint change) or at its first still rest:
+  leading boxes that only came along with an approaching hand are dropped.
+
+Each has a box per frame, extended over the rows before its first and after its last detection
+while its footprint still looks as it did then (its rest before the pick and after the place:
+``rest_before`` / ``rest_after`` in the meta record, the median boxes of its first and last still
+runs) and its appearance (a hue-saturation histogram of its pixels outside the hand mask,
+recorded in the meta for re-identification). It is named by the class of the detector boxes that
+overlap it (IoU >= ``name_iou`` on at least ``name_min_votes`` rows, scores >=
+``name_min_score``, the majority class) when there are any, else it is ``object`` (instances
+``object_1``, ``object_2``, ...). A discovered object that coincides with a track the detector
+already made is that track (no second instance): it extends that track before its first and
+after its last row (a lifted object the detector stops seeing).
 
 Everything is computed on frames downscaled to ``work_width`` px; boxes are returned in the
 frame's pixels.
@@ -103,7 +115,7 @@ class DiscoveryConfig:
     # -- tracks ------------------------------------------------------------------------------
     min_rows: int = 4                # least observed rows of a discovered object
     min_hand_rows: int = 3           # rows a hand touched it
-    min_travel: float = 0.6          # least travel relative to the scene (x median hand size)
+    min_travel: float = 0.3          # least travel relative to the scene (x median hand size)
     still_motion: float = 0.02       # rest: centre moves less than this fraction of the box diagonal per frame
     name_iou: float = 0.4
     name_min_votes: int = 3
@@ -111,9 +123,11 @@ class DiscoveryConfig:
     min_footprint_change: float = 0.3  # fraction of its footprint that must change when it leaves / arrives
     min_footprint_visible: float = 0.3  # ... measured on frames where this fraction of it is not hand or arm
     max_rest_change: float = 0.2     # rest fill: the footprint still looks as it did (changed fraction under this)
-    #: a discovered object that is a detector's track fills the rows that track lacks (else the
-    #: detector's track is kept as it is: the tracker already follows held objects)
-    fill_detector_tracks: bool = False
+    #: a discovered object that is a detector's track extends that track before its first and
+    #: after its last row (a lifted object the detector stops seeing); else it is dropped
+    fill_detector_tracks: bool = True
+    split_iou: float = 0.0           # a track is cut where its box jumps (IoU with its recent boxes under this; 0: off, fast carries jump)
+    split_area: float = 2.2          # ... or its area changes by more than this factor
     same_track_inside: float = 0.7   # ... or one box this much inside the other
     same_track_iou: float = 0.4      # a discovered object this close to a detector track (on most rows) is it
     tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(
@@ -571,13 +585,29 @@ class ObjectDiscovery:
         meta_objs: dict[str, Any] = {}
         rejected: dict[str, str] = {}
         found: list[dict[str, Any]] = []
+        parts = []
         for inst, tr in tracks.items():
-            obs = observed.get(inst, [])
+            parts += self._split(inst, tr, observed.get(inst, []))
+        for inst, tr, obs in parts:
             rows = np.array([r for r, _ in obs], int)
             if len(rows) < cfg.min_rows:
                 rejected[inst] = "too few rows"
                 continue
             box = tr.box.copy()
+            # a track begins where the object verifiably stood (its footprint changes once it
+            # has left), else at its first rest: boxes that came along with an approaching
+            # hand before that are the hand's surroundings, not the object
+            start = self._first_rest(box, rows, offset)
+            if start is None:
+                rejected[inst] = "never seen where it stood (no footprint change, never still)"
+                continue
+            if start > rows[0]:
+                box[: start] = np.nan
+                obs = [(r, lab) for r, lab in obs if r >= start]
+                rows = rows[rows >= start]
+                if len(rows) < cfg.min_rows:
+                    rejected[inst] = "too few rows after its first rest"
+                    continue
             touched = 0
             sizes = []
             for r in rows:
@@ -676,7 +706,13 @@ class ObjectDiscovery:
                 if cfg.fill_detector_tracks:
                     dt = out[same]
                     nb = dt.box.copy()
-                    miss = ~np.isfinite(nb).all(axis=1) & np.isfinite(box).all(axis=1)
+                    have = np.nonzero(np.isfinite(nb).all(axis=1))[0]
+                    # extend the detector's track where it has not begun or has ended (its own
+                    # gaps are the tracker's business: it carries held objects through them)
+                    outside = np.ones(len(nb), bool)
+                    if len(have):
+                        outside[have[0]:have[-1] + 1] = False
+                    miss = outside & np.isfinite(box).all(axis=1)
                     nb[miss] = box[miss]
                     out[same] = ObjectTrack(dt.instance, dt.label, nb, dt.score)
                     rec["filled_rows"] = int(miss.sum())
@@ -696,6 +732,52 @@ class ObjectDiscovery:
                 "rejected_tracks": rejected, "camera_unfitted_frames": self.camera_failed,
                 "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
         return out, meta
+
+    def _split(self, inst: str, tr: ObjectTrack, obs: list) -> list[tuple[str, ObjectTrack, list]]:
+        """Cut a track where its box changes identity: between two observed rows the box jumps
+        (IoU with the median of the previous three under ``split_iou``) or its area changes by more
+        than ``split_area`` — the tracker handed a hand's surroundings on to the object the hand
+        reached, or one object on to another."""
+        cfg = self.cfg
+        rows = [r for r, _ in obs]
+        if len(rows) < 4:
+            return [(inst, tr, obs)]
+        cuts = []
+        for i in range(3, len(rows)):
+            ref = np.median(tr.box[rows[i - 3:i]], axis=0)
+            b = tr.box[rows[i]]
+            if not (np.isfinite(ref).all() and np.isfinite(b).all()):
+                continue
+            ratio = max(_area(b), 1e-9) / max(_area(ref), 1e-9)
+            if iou_matrix([b], [ref])[0, 0] < cfg.split_iou or not (1 / cfg.split_area <= ratio <= cfg.split_area):
+                if not cuts or i - cuts[-1] >= 3:
+                    cuts.append(i)
+        if not cuts:
+            return [(inst, tr, obs)]
+        out = []
+        bounds = [0] + cuts + [len(rows)]
+        for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+            lo, hi = rows[a], rows[b - 1]
+            box = np.full_like(tr.box, np.nan)
+            box[lo:hi + 1] = tr.box[lo:hi + 1]
+            out.append((f"{inst}.{k}", ObjectTrack(f"{inst}.{k}", tr.label, box, tr.score), obs[a:b]))
+        return out
+
+    def _first_rest(self, box: np.ndarray, rows: np.ndarray, offset: np.ndarray) -> int | None:
+        """The row a track may begin at: its first row when the footprint there changes once the
+        object has left (it stood there), else the first row of its first still run (three
+        observed rows moving under ``still_motion`` of the box diagonal per frame), else None."""
+        cfg = self.cfg
+        if self._footprint_change(box, int(rows[0]), rows, offset, later=True) >= cfg.min_footprint_change:
+            return int(rows[0])
+        c = 0.5 * (box[rows, :2] + box[rows, 2:]) - offset[rows]
+        d = np.maximum(np.hypot(box[rows, 2] - box[rows, 0], box[rows, 3] - box[rows, 1]), 1.0)
+        for i in range(len(rows) - 2):
+            dt = max(1, rows[i + 2] - rows[i])
+            if np.linalg.norm(c[i + 2] - c[i]) / dt < cfg.still_motion * d[i] and \
+                    np.linalg.norm(c[i + 1] - c[i]) / max(1, rows[i + 1] - rows[i]) < cfg.still_motion * d[i]:
+                return int(rows[i])
+        return None
 
     def _footprint_change(self, box: np.ndarray, row: int, rows: np.ndarray, offset: np.ndarray, *, later: bool) -> float:
         """Largest fraction of the footprint ``box[row]`` that differs in a frame where the object
