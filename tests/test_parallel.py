@@ -140,8 +140,12 @@ def test_batch_missing_tree_names_its_line(tmp_path):
     assert err.value.line == 4
 
 
-def test_jobs_must_be_positive(tree_file):
-    assert main(["evaluate-sim", str(tree_file), "--scene", str(SCENE), "--jobs", "0"]) == 2
+@pytest.mark.parametrize("command", ["evaluate-sim", "evaluate-batch"])
+def test_jobs_must_be_positive(tree_file, command, capsys):
+    args = [command, str(tree_file)] + (["--scene", str(SCENE)] if command == "evaluate-sim" else [])
+    with pytest.raises(SystemExit) as exit_:
+        main(args + ["--jobs", "0"])
+    assert exit_.value.code == 2 and "--jobs" in capsys.readouterr().err
 
 
 def test_batch_with_an_unknown_robot_fails_before_running(tmp_path):

@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from pbd_bt import cliargs
+
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
@@ -17,12 +19,13 @@ def register(subparsers: Any) -> None:
                     "(tree, scene, robot). Exit 0 if every episode succeeded (or each row reaches "
                     "--min-rate), 1 otherwise, 2 for bad input.")
     p.add_argument("batch", metavar="BATCH", help="batch file (YAML, format: pbd_bt.batch/1)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes (default 1)")
+    p.add_argument("--jobs", type=cliargs.positive_int(256), default=1, metavar="N",
+                   help="worker processes (default 1)")
     p.add_argument("--ray", metavar="ADDRESS",
                    help="run the episodes as Ray tasks: auto, HOST:PORT, ray://HOST:PORT or local")
     p.add_argument("-o", "--output", metavar="JSON", help="write the table and every run as JSON")
     p.add_argument("--markdown", metavar="MD", help="write the table as Markdown")
-    p.add_argument("--min-rate", type=float, default=None, metavar="P",
+    p.add_argument("--min-rate", type=cliargs.fraction(), default=None, metavar="P",
                    help="exit 0 when every row's success rate is at least P")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_evaluate_batch)
