@@ -130,6 +130,8 @@ class MotionPlanner:
                              f"the description plans {list(robot.planning_joints)}")
         self.n = robot.dof
         self.touch_links = robot.gripper.touch_links
+        #: Also check the held object against the arm's own links (see :meth:`set_held_arm_check`).
+        self._held_arm_check = False
         lim = np.asarray(self.planner.joint_limits, dtype=float)
         self.qmin, self.qmax = lim[:, 0].copy(), lim[:, 1].copy()
         #: Limits of the planning joints (dof,).
@@ -364,7 +366,22 @@ class MotionPlanner:
                     continue
                 if fcl.collide(self._att, obj, self._req).is_collision():
                     out.append("held:" + name)
+            if self._held_arm_check and "held:robot" not in ign:
+                # set_qpos_all above placed the robot's collision objects at q.
+                fm = self.world.get_articulations()[0].get_fcl_model()
+                skip = set(self.touch_links) | {self.robot.gripper.hand_link}
+                for link, obj in zip(fm.get_collision_link_names(), fm.get_collision_objects()):
+                    if link not in skip and fcl.collide(self._att, obj, self._req).is_collision():
+                        out.append("held:robot")
+                        break
         return out
+
+    def set_held_arm_check(self, on: bool) -> None:
+        """Check the held object against the arm's own links too (all but the hand and the
+        fingers holding it): a long tool turned in the hand (a whisk held by its handle, working
+        end down) can swing its handle into the forearm. Off by default: upright containers sit
+        below the hand, and the built-in skills' plans stay as they were."""
+        self._held_arm_check = bool(on)
 
     def _rng(self) -> np.random.Generator:
         self._calls += 1
