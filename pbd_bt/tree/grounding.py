@@ -281,6 +281,8 @@ def _load_json(text: str, where: str) -> tuple[Any, dict[tuple[Any, ...], int]]:
 
     try:
         data = json.loads(text, object_pairs_hook=no_dupes)
+    except RecursionError:  # "[" x 100000: the reading layer's depth limit says so
+        raise GroundingError("JSON nested too deeply", path=where, line=1) from None
     except json.JSONDecodeError as e:
         raise GroundingError(f"invalid JSON: {e.msg} at column {e.colno}", path=where, line=e.lineno) from None
     except ValueError as e:  # duplicate key: find its line through the YAML reader below
@@ -289,6 +291,11 @@ def _load_json(text: str, where: str) -> tuple[Any, dict[tuple[Any, ...], int]]:
         except InputError as ye:
             raise GroundingError(ye.bare_message, path=where, line=ye.line) from None
         raise GroundingError(str(e), path=where) from None
+    from pbd_bt.reading import parse_json
+    try:  # the reading layer's bounds: depth, finite numbers, integer sizes
+        parse_json(text, where)
+    except InputError as e:
+        raise GroundingError(e.bare_message, path=where, line=e.line, expected=e.expected) from None
     try:
         _, lines = load_yaml(text, where)
     except InputError:  # valid JSON that YAML 1.1 reads differently: lose the lines, keep the data
