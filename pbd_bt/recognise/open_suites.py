@@ -4,11 +4,13 @@ the KIT layout and go through :func:`pbd_bt.recognise.suite.run_suite`.)
 
 Something-Else truth, from ``phase_annots.csv``'s action id (the data set's README):
 
-* 47 (picking something up): correct when a pick of ``obj0`` is recognised;
+* 47 (picking something up): correct when a pick of ``obj0`` is recognised that overlaps the
+  labelled action phase (widened by 1 s on either side);
 * 104 / 105 / 107 / 112 (putting something behind / in front of / next to / onto something):
-  correct when a place of ``obj0`` is recognised (the clip often starts with it in the hand);
+  correct when a place of ``obj0`` is recognised, timed likewise (the clip often starts with it
+  in the hand);
 * 86 / 87 / 93 / 94 (pulling / pushing something left or right): correct when neither a pick
-  nor a place of ``obj0`` is recognised (it slides along its support).
+  nor a place of ``obj0`` is recognised anywhere in the clip (it slides along its support).
 
 Accuracy per kind = correct clips / clips, for the project's parameters and the paper's rules.
 """
@@ -41,8 +43,17 @@ def is_clips_folder(root: str | Path) -> bool:
     return r.is_dir() and any(p.suffix.lower() in VIDEO_SUFFIXES for p in r.iterdir())
 
 
-def read_phases(path: Path) -> list[tuple[str, int]]:
-    """(video id, action id) rows of ``phase_annots.csv``; InputError with the line if malformed."""
+def _range(cell: str) -> tuple[int, int] | None:
+    """``"18-30"`` (1-based, inclusive) -> (17, 29) 0-based; ``"-"`` -> None."""
+    a, sep, b = cell.strip().partition("-")
+    if not sep or not a or not b:
+        return None
+    return int(a) - 1, int(b) - 1
+
+
+def read_phases(path: Path) -> list[tuple[str, int, tuple[int, int] | None]]:
+    """(video id, action id, action phase as 0-based frames or None) rows of ``phase_annots.csv``;
+    InputError with the line if malformed."""
     from pbd_bt import reading
     text = reading.read_text(path, what="phase annotations (CSV)")
     rows = []
@@ -50,15 +61,20 @@ def read_phases(path: Path) -> list[tuple[str, int]]:
         if i == 1 or not row:
             continue
         try:
-            rows.append((row[0].strip(), int(row[1])))
+            rows.append((row[0].strip(), int(row[1]), _range(row[3])))
         except (IndexError, ValueError):
             raise InputError("malformed row", path=str(path), line=i,
                              expected="video_id,action_id,approach,action,leave") from None
     return rows
 
 
-def clip_correct(kind: str, actions: list[Any]) -> bool:
-    got = {a.action for a in actions if a.object == "obj0"}
+def clip_correct(kind: str, actions: list[Any], phase: tuple[int, int] | None = None, slack: int = 0) -> bool:
+    """Whether the recognised ``actions`` of a clip are right for its ``kind``; a pick or place
+    counts only where it overlaps the labelled action ``phase`` (0-based frames) widened by
+    ``slack`` frames on either side."""
+    def timed(a: Any) -> bool:
+        return phase is None or (a.start_frame <= phase[1] + slack and a.end_frame >= phase[0] - slack)
+    got = {a.action for a in actions if a.object == "obj0" and (kind == "push/pull" or timed(a))}
     if kind == "pick":
         return "pick" in got
     if kind == "place":
@@ -74,7 +90,7 @@ def run_something_else(root: str | Path, params: Params | None = None, baseline:
     from pbd_bt.recognise.recogniser import recognise
     r = Path(root)
     data = read_annotations(r / SE_ANNOTS)
-    rows = [(v, a) for v, a in read_phases(r / SE_PHASES) if a in SE_KINDS]
+    rows = [(v, a, ph) for v, a, ph in read_phases(r / SE_PHASES) if a in SE_KINDS]
     if not rows:
         raise InputError("no clips with a known action id", path=str(r / SE_PHASES),
                          expected=f"action ids {sorted(SE_KINDS)}")
@@ -85,7 +101,7 @@ def run_something_else(root: str | Path, params: Params | None = None, baseline:
     out: dict[str, Any] = {"dataset": str(r), "variants": {}}
     for vname, p in variants.items():
         per_clip = []
-        for vid, aid in rows:
+        for vid, aid, phase in rows:
             if vid not in data:
                 per_clip.append({"video": vid, "action_id": aid, "kind": SE_KINDS[aid], "correct": False,
                                  "why": "video id missing from the annotation file"})
@@ -94,8 +110,9 @@ def run_something_else(root: str | Path, params: Params | None = None, baseline:
             with contextlib.redirect_stderr(io.StringIO()):  # per-object name warnings
                 rec = recognise(demo, onto, p, action_files=action_files)
             acts = list(rec.sequence.actions)
+            slack = int(round(demo.fps))  # one second
             per_clip.append({"video": vid, "action_id": aid, "kind": SE_KINDS[aid],
-                             "correct": clip_correct(SE_KINDS[aid], acts),
+                             "correct": clip_correct(SE_KINDS[aid], acts, phase, slack),
                              "recognised": [f"{a.action} {a.object}" for a in acts],
                              "objects": {k: o.label for k, o in demo.objects.items()}})
         kinds = {}
