@@ -572,6 +572,13 @@ def _scene_cases(c: _Corpus, good_actions: str) -> None:
     scene("format-version", raw.replace("pbd_bt.scene/1", "pbd_bt.scene/7"), "message")
     big = "format: pbd_bt.scene/1\n# " + "x" * (9 * 1024 * 1024) + "\n"
     scene("oversized", big, "size")
+    # object lists (compile --scene OBJECTS.json|yaml) go through the same layer
+    for cid, text, cls in [("objects-deep", "[" * 100000, "depth"), ("objects-binary", b"\x00\xff" * 20, "binary"),
+                           ("objects-nan", '{"mug": NaN}', "nonfinite"), ("objects-alias", ALIAS_BOMB, "memory"),
+                           ("objects-dupe", '{"mug": "Mug", "mug": "Cup"}', "malformed")]:
+        p = c.write(f"scenes/{cid}.{'yaml' if cls == 'memory' else 'json'}", text)
+        out = c.keep(f"scenes/{cid}.out")
+        c.add(f"scene-{cid}-compile", ["compile", good_actions, "--scene", p, "-o", out], cls, out=out)
 
 
 # --------------------------------------------------------------------------------------------
