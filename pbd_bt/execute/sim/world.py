@@ -40,6 +40,10 @@ __all__ = ["JobRecord", "SimClock", "SimWorld"]
 HANDS = ("right", "left")
 
 
+#: How much longer a job may take in wall-clock time while a video is being rendered.
+VIDEO_WALL_FACTOR = 6.0
+
+
 class SimClock:
     """The tree's clock in a simulation: simulated seconds. ``advance`` is a no-op (time moves
     when jobs step the physics), so :func:`pbd_bt.execute.mock.run_tree` works with a SimWorld too."""
@@ -94,6 +98,10 @@ class SimWorld:
         self.steps_per_poll = int(steps_per_poll)
         self.job_budget_s = float(job_budget_s)
         self.job_wall_budget_s = float(job_wall_budget_s)
+        if video is not None:
+            # Rendering on the CPU (lavapipe) costs far more wall time per simulated second than
+            # physics; the wall-clock budget guards against a stuck planner, not a slow renderer.
+            self.job_wall_budget_s *= VIDEO_WALL_FACTOR
         self.pour_threshold = float(pour_threshold)
         self.recorder = None
         render = render or video is not None
