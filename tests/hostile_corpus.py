@@ -148,6 +148,7 @@ def build(root: Path) -> list[Case]:
     _kit_cases(c)
     _openpose_cases(c)
     _detection_cases(c)
+    _something_else_cases(c)
     _truth_cases(c, good_actions)
     _actions_file_cases(c, good_demo)
     _scene_cases(c, good_actions)
@@ -379,6 +380,34 @@ def _openpose_cases(c: _Corpus) -> None:
     folder("fps-inf", good, "args", args=("--fps", "inf"))
     folder("fps-1e308", good, "args", args=("--fps", "1e308"))
     folder("fps-zero", good, "args", args=("--fps", "0"))
+
+
+def _something_else_cases(c: _Corpus) -> None:
+    def frame(k: int, x: float = 10.0) -> dict:
+        return {"name": f"123/{k + 1:04d}.jpg", "labels": [
+            {"box2d": {"x1": x + k, "y1": 10.0, "x2": x + 40 + k, "y2": 50.0}, "category": "cup",
+             "gt_annotation": "object 0"},
+            {"box2d": {"x1": 100.0 + k, "y1": 20.0, "x2": 130.0 + k, "y2": 60.0}, "category": "hand",
+             "gt_annotation": "hand"}]}
+    good = {"123": [frame(k) for k in range(8)]}
+
+    def ann(cid: str, content: Any, cls: str) -> None:
+        p = c.write(f"se/{cid}.json", content if isinstance(content, (bytes, str)) else json.dumps(content))
+        out = c.keep(f"se/{cid}.out.json")
+        c.add(f"something-else-{cid}-import", ["import", p, "--format", "something-else", "--video", "123",
+                                               "-o", out], cls, out=out)
+
+    ann("binary", bytes(range(256)), "binary")
+    ann("deep", "[" * 100000, "depth")
+    ann("nan", json.dumps(good).replace("10.0", "NaN", 1), "nonfinite")
+    ann("overflow", json.dumps(good).replace("10.0", "1e400", 1), "nonfinite")
+    bad = json.loads(json.dumps(good))
+    bad["123"][2]["labels"][0]["box2d"]["x1"] = "left"
+    ann("box-string", bad, "type")
+    bad = json.loads(json.dumps(good))
+    bad["123"][2]["name"] = "123/" + "9" * 30 + ".jpg"
+    ann("frame-number-huge", bad, "overflow")
+    ann("labels-dict", {"123": [{"name": "123/0001.jpg", "labels": {"a": 1}}]}, "type")
 
 
 def _detection_cases(c: _Corpus) -> None:
