@@ -1,4 +1,4 @@
-"""Executing behaviour trees in simulation: SAPIEN 3 (CPU PhysX) with ManiSkill's Panda.
+"""Executing behaviour trees in simulation: SAPIEN 3 (CPU PhysX) with ManiSkill's Panda or Fetch.
 
 The package is import-light: ``import pbd_bt.execute.sim`` does not import sapien, mplib or toppra; the
 names below load their modules on first use.
@@ -9,9 +9,11 @@ Modules, in the order data flows:
   seeded initial poses. No simulator import.
 * :mod:`~pbd_bt.execute.sim.geometry` -- objects from primitives (cups, mugs, a watering can, ...): parts,
   hollow, grasp features. Pure numpy.
-* :mod:`~pbd_bt.execute.sim.env` -- the SAPIEN scene: table, Panda, objects, particles; PD tracking.
+* :mod:`~pbd_bt.execute.sim.robots` -- robot descriptions (Panda, Fetch, plugins: entry points
+  ``pbd_bt.robots``), a mobile robot's "where to stand" step and planar drive.
+* :mod:`~pbd_bt.execute.sim.env` -- the SAPIEN scene: table, robot, objects, particles; PD tracking.
 * :mod:`~pbd_bt.execute.sim.planner` -- mplib IK and collision checks, collision-free joint paths.
-* :mod:`~pbd_bt.execute.sim.timing` -- TOPP-RA under the Panda's limits (and mplib's default timing).
+* :mod:`~pbd_bt.execute.sim.timing` -- TOPP-RA under the robot's limits (and mplib's default timing).
 * :mod:`~pbd_bt.execute.sim.pouring` -- the tilt about the lip; counting particles.
 * :mod:`~pbd_bt.execute.sim.world` -- :class:`SimWorld`, the :class:`pbd_bt.execute.world.World` for skills;
   it dispatches each skill to its sim job.

@@ -1,14 +1,16 @@
-"""The SAPIEN scene: table, Panda, objects built from primitives, particles; stepping and sensing.
+"""The SAPIEN scene: table, robot, objects built from primitives, particles; stepping and sensing.
 
 CPU PhysX, no render device unless ``render=True`` (then Vulkan is prepared first, see
-:mod:`pbd_bt.execute.sim.vulkan`). The Panda comes from ManiSkill's assets (``panda_v2.urdf``); its links
-ignore gravity (an ideal gravity compensation, as a real Panda's controller provides) and every
-joint is a PhysX PD drive. Each physics step sets the drive targets from the active trajectory
+:mod:`pbd_bt.execute.sim.vulkan`). The robot is a registered robot description
+(:mod:`pbd_bt.execute.sim.robots`; default: the scene's, the Panda from ManiSkill's
+``panda_v2.urdf``, mounted on the table; the Fetch stands on the floor and drives its planar base
+joints). Its links ignore gravity (an ideal gravity compensation, as a real Panda's controller
+provides) and every joint is a PhysX PD drive. Each physics step sets the drive targets from the active trajectory
 (position and velocity feed-forward), so motion is tracked by the joint PD controller.
 
 Tracking: TOPP-RA's path is sampled at the end of every physics step; the drives get that
 position and velocity as targets and the arm gets the inverse-dynamics torque M(q) q̈ + C q̇ of
-the path as a feed-forward joint force, so the PD loop (4000 N m/rad, 400 N m s/rad) only
+the path as a feed-forward joint force, so the PD loop (the Panda: 4000 N m/rad, 400 N m s/rad) only
 corrects small errors and a motion settles within a few milliseconds of its TOPP-RA time.
 
 World frame: the table top is z = 0; lengths m, time s, angles rad.
@@ -26,6 +28,7 @@ from pbd_bt.errors import PbdBtError
 from pbd_bt.execute.sim.geometry import ObjectGeometry, Part, Pose, quat_from_axis_angle, quat_mul, quat_to_mat, yaw_quat
 from pbd_bt.execute.sim.scene_spec import ObjectPose, ObjectSpec, SceneSpec
 
+# The Panda's names and gains (its robot description, robots/panda.py, is what the scene uses).
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 TCP_LINK = "panda_hand_tcp"
