@@ -13,7 +13,6 @@ from __future__ import annotations
 from pbd_bt import cliargs
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
@@ -97,7 +96,8 @@ def cmd_demo(args) -> int:
     summary = {"recognised": [a.to_json() for a in seq.actions], "equals_labels": recognised_ok,
                "tree": str(tree_path), "report": str(report_path), "video": str(vid) if vid else None,
                "robot_success": bool(report.success)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    from pbd_bt.fileio import write_json_atomic
+    write_json_atomic(out / "summary.json", summary)
     return 0 if ok else 1
 
 
