@@ -110,10 +110,15 @@ def test_html_replay_statuses_in_a_real_browser(compiled_run, tmp_path):
 
 def test_html_shows_the_demonstration_with_its_constraint_timeline(compiled_run, tmp_path):
     d, report, _grasp = compiled_run
+    # the report itself records where each compiled leaf came from: no tree file needed
+    prov = [n["provenance"] for n in report["timeline"]["nodes"] if n.get("provenance")]
+    assert {p["action"] for p in prov} == {"pick", "pour", "place"}
+    assert all(p["source"].endswith("w.demo.json") and p["constraints"] for p in prov)
+    alone = dict(report, source=None)
+    (tmp_path / "alone.report.json").write_text(json.dumps(alone))
     page = tmp_path / "run.html"
-    assert main(["view", str(d / "w.report.json"), "-o", str(page)]) == 0
+    assert main(["view", str(tmp_path / "alone.report.json"), "-o", str(page)]) == 0
     html = page.read_text()
-    seq = json.loads((d / "w.tree.yaml").with_name("w.report.json").read_text())
     assert "Demonstration:" in html and "w.demo.json" in html
     actions = re.findall(r'<rect class="action" data-index="(\d+)" data-leaves="([^"]*)"', html)
     assert sorted(int(i) for i, _ in actions) == [0, 1, 2]
@@ -126,7 +131,6 @@ def test_html_shows_the_demonstration_with_its_constraint_timeline(compiled_run,
     dom = _browser("--dump-dom", f"{page.as_uri()}#t={t:.3f}")
     active = re.findall(r'<rect class="action active" data-index="(\d+)"', dom)
     assert active == ["1"], active
-    del seq
 
 
 def test_screenshot_is_not_blank(compiled_run, tmp_path):

@@ -8,7 +8,8 @@ stored, so a 20 000-tick simulation with a handful of leaves stays a few hundred
 JSON (the report's ``timeline`` key, ``pbd_bt.report/1``)::
 
     {"nodes": [{"path": "root/grasp", "name": "grasp", "kind": "skill", "skill": "grasp",
-                "parent": 0}, ...],                     # preorder; parent: index or null
+                "parent": 0, "provenance": {...}}, ...], # preorder; parent: index or null;
+                                                         # provenance: compiled leaves' demonstration
      "ticks": [{"tick": 1, "time_s": 0.05, "changes": {"0": "running", "1": "running"}}, ...],
      "final": ["success", ...],                          # per node, after the last tick
      "counts": [{"ticks": 212, "running": 200, "success": 1, "failure": 0}, ...]}
@@ -38,6 +39,17 @@ def _kind(behaviour: Any) -> str:
     if hasattr(behaviour, "skill_name"):
         return "skill"
     return type(behaviour).__name__.lower()
+
+
+def _demonstrated(behaviour: Any) -> dict[str, Any] | None:
+    """The demonstration a leaf was compiled from (its spec node's provenance: source, action,
+    action index, inclusive frame range, constraints), or None."""
+    prov = getattr(getattr(behaviour, "spec_node", None), "provenance", None)
+    if prov is None or getattr(prov, "frames", None) is None or not getattr(prov, "source", None):
+        return None
+    return {"source": prov.source, "action": prov.action, "index": prov.action_index,
+            "frames": [int(f) for f in prov.frames], "constraints": list(prov.constraints),
+            "confidence": prov.confidence}
 
 
 class TimelineRecorder(py_trees.visitors.VisitorBase):
@@ -72,6 +84,9 @@ class TimelineRecorder(py_trees.visitors.VisitorBase):
             skill = getattr(b, "skill_name", None)
             if skill:
                 meta["skill"] = skill
+            prov = _demonstrated(b)
+            if prov:
+                meta["provenance"] = prov
             self._meta.append(meta)
             self._last.append("invalid")
             self._counts.append({"ticks": 0, "running": 0, "success": 0, "failure": 0})

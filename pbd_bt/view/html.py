@@ -330,7 +330,8 @@ def render_html(report: Mapping[str, Any], *, out: str | Path = "run.html", tree
     end = _end_time(report, tl)
     segs = segments(tl, end)
     spec = _tree_spec(report, tree)
-    prov = provenance_of(spec)
+    # the report's own record of where each leaf came from, else the tree file's
+    prov = {m["name"]: dict(m["provenance"]) for m in tl["nodes"] if m.get("provenance")} or provenance_of(spec)
     demo = _demo_info(prov, Path(base or "."), demo_plot)
     vsrc = _video_src(report, video, Path(out), embed_video) if with_video else None
     leaves = {l.get("path"): l for l in report.get("leaves", []) or []}
