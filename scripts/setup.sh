@@ -14,6 +14,9 @@ command -v java >/dev/null 2>&1 || need_apt+=(default-jre-headless)
 command -v dot >/dev/null 2>&1 || need_apt+=(graphviz)
 # a real headless browser checks the run viewer's HTML (pbd-bt view; tests/test_view.py).
 command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
+# cmake and g++ build the real BehaviorTree.CPP for the conformance test (tests/test_btcpp_conformance.py).
+command -v cmake >/dev/null 2>&1 || need_apt+=(cmake)
+command -v g++ >/dev/null 2>&1 || need_apt+=(g++)
 # WordNet 3.0's noun hierarchy maps free-text object names to ontology classes (pbd_bt/knowledge/names.py).
 [ -f /usr/share/wordnet/data.noun ] || need_apt+=(wordnet-base)
 if [ ${#need_apt[@]} -gt 0 ]; then
