@@ -279,8 +279,12 @@ def run_tree(spec: TreeSpec | str | Path, *, scene: str | Path | None = None, se
                 kwargs["robot"] = robot
             elif robot != "panda":
                 raise InputError(f"robot {robot!r}: this simulator runs the scene's Panda only")
-        rep = run_tree_in_sim(spec, resolve_scene(scene), seed, video=video, source=source,
-                              remove=tuple(remove), **kwargs)
+        # Re-grounding is the tree stage's: bind the tree to the scene's objects, then run it.
+        from pbd_bt.tree.reground import reground_in_scene
+
+        grounded, subs = reground_in_scene(spec, resolve_scene(scene), tuple(remove))
+        rep = run_tree_in_sim(grounded, resolve_scene(scene), seed, video=video, source=source,
+                              remove=tuple(remove), substitutions=subs, **kwargs)
     if report is not None:
         rep.write(str(report))
         if picture:

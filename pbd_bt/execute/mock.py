@@ -27,27 +27,23 @@ Failure injection
     many attempts fail (default 1; -1 = every attempt), ``after_ticks`` on which poll. A failed
     ``grasp`` leaves the hand empty; ``grasp_lost`` during ``place``/``pour`` drops the object.
 
-The runner (:func:`run_tree`) ticks a built tree against any world until the root succeeds or
-fails or ``max_ticks`` runs out, advancing a :class:`~pbd_bt.tree.spec.TickClock`, and returns a
-:class:`RunReport` (per leaf: status, reason, ticks, attempts).
+:func:`run_mock` runs a tree on a fresh MockWorld with the one tick loop of every world
+(:func:`pbd_bt.execute.run.run_tree`, re-exported here with :class:`~pbd_bt.execute.run.RunReport`).
 """
 
 from __future__ import annotations
 
 import json
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping
 
-import py_trees
-
-from pbd_bt.skill.base import LAST_FAILURE_KEY, Skill
-
-from pbd_bt.fileio import write_json_atomic
-from pbd_bt.tree import TickClock, TreeSpec, build_tree, objects_used, seed_blackboard
+from pbd_bt.execute.run import REPORT_FORMAT, RunReport, behaviour_path, run_tree
 from pbd_bt.execute.world import FailureReason, JobResult
+from pbd_bt.tree import TickClock, TreeSpec, objects_used
 
-REPORT_FORMAT = "pbd_bt.report/1"
+__all__ = ["FailSpec", "MockJob", "MockWorld", "REPORT_FORMAT", "RunReport", "behaviour_path", "mock_objects",
+           "report_json", "run_mock", "run_tree"]
 HANDS = ("left", "right")
 _RANDOM_REASON = {"grasp": FailureReason.GRASP_FAILED, "place": FailureReason.PLACE_FAILED,
                   "pour": FailureReason.SPILLED}
@@ -291,126 +287,8 @@ class MockWorld:
 
 
 # ================================================================================================
-# Runner
+# Runner: the one tick loop and report type of every world (pbd_bt.execute.run)
 # ================================================================================================
-
-@dataclass
-class RunReport:
-    """What happened: overall ``status`` (success | failure | out_of_ticks), ticks, and per leaf
-    the final status, failure reason, ticks and attempts (in tree order)."""
-
-    tree: str
-    status: str
-    ticks: int
-    max_ticks: int
-    leaves: list[dict[str, Any]]
-    last_failure: dict[str, Any] | None
-    world: str = "mock"
-    seed: int | None = None
-    source: str | None = None
-    world_state: dict[str, Any] = field(default_factory=dict)
-    #: per-tick node statuses (:mod:`pbd_bt.execute.timeline`), for the run viewer
-    timeline: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def succeeded(self) -> bool:
-        return self.status == "success"
-
-    def to_json(self) -> dict[str, Any]:
-        return {"format": REPORT_FORMAT, "tree": self.tree, "source": self.source,
-                "world": self.world, "seed": self.seed, "status": self.status,
-                "ticks": self.ticks, "max_ticks": self.max_ticks,
-                "last_failure": self.last_failure, "leaves": self.leaves,
-                "world_state": self.world_state, "timeline": self.timeline}
-
-    def write(self, path: str) -> None:
-        """Write the report as JSON, atomically."""
-        write_json_atomic(path, self.to_json(), indent=1)
-
-    def summary(self) -> str:
-        lines = [f"{self.tree}: {self.status.upper()} after {self.ticks} ticks"
-                 f" ({self.world} world{'' if self.seed is None else f', seed {self.seed}'})"]
-        for leaf in self.leaves:
-            extra = f" [{leaf['reason']}: {leaf['message']}]" if leaf["reason"] else ""
-            retries = f", {leaf['attempts']} attempts" if leaf["attempts"] > 1 else ""
-            lines.append(f"  {leaf['status']:<9} {leaf['path']}  ({leaf['skill']}, "
-                         f"{leaf['ticks']} ticks{retries}){extra}")
-        if self.last_failure and self.status != "success":
-            lf = self.last_failure
-            lines.append(f"  last failure: {lf.get('node')}: {lf.get('reason')}: {lf.get('message')}")
-        return "\n".join(lines)
-
-
-def behaviour_path(behaviour: Any) -> str:
-    """``root/child/leaf``: a behaviour's names from the root down (the reports' leaf paths)."""
-    names = []
-    while behaviour is not None:
-        names.append(behaviour.name)
-        behaviour = behaviour.parent
-    return "/".join(reversed(names))
-
-
-def run_tree(spec: TreeSpec, world: Any, *, max_ticks: int = 1000, clock: TickClock | None = None,
-             registry: Any = None, source: str | None = None, tree: Any = None) -> RunReport:
-    """Build ``spec`` (unless a built ``tree`` is given) and tick it against ``world``.
-
-    The py_trees blackboard is cleared and seeded with ``spec.blackboard`` first (it is global
-    process state). The clock (default: ``world.clock`` if it has one, else a fresh TickClock)
-    is advanced by one tick before every tree tick when it has an ``advance()`` method; timeouts
-    read it.
-    """
-    if max_ticks < 1:
-        raise ValueError("max_ticks must be >= 1")
-    py_trees.blackboard.Blackboard.clear()
-    seed_blackboard(spec)
-    if tree is None:
-        tree = build_tree(spec, registry)
-    clock = clock or getattr(world, "clock", None) or TickClock()
-    tree.setup(world=world, clock=clock)
-    from pbd_bt.execute.timeline import TimelineRecorder
-    recorder = TimelineRecorder(clock=clock).attach(tree)
-    status = "out_of_ticks"
-    ticks = 0
-    terminal = (py_trees.common.Status.SUCCESS, py_trees.common.Status.FAILURE)
-    advance = getattr(clock, "advance", None)  # a world's own clock may advance by itself
-    for ticks in range(1, max_ticks + 1):
-        if advance is not None:
-            advance()
-        tree.tick()
-        if tree.root.status in terminal:
-            status = tree.root.status.value.lower()
-            break
-    else:
-        tree.root.stop(py_trees.common.Status.INVALID)  # preempt: running jobs are cancelled
-    recorder.finish(tree.root)
-    leaves = _in_tree_order(tree.root)
-    try:
-        last = py_trees.blackboard.Blackboard.get(LAST_FAILURE_KEY)
-    except KeyError:
-        last = None
-    state = world.state() if hasattr(world, "state") else {}
-    return RunReport(tree=spec.name, status=status, ticks=ticks, max_ticks=max_ticks, leaves=leaves,
-                     last_failure=dict(last) if isinstance(last, Mapping) else None,
-                     world=type(world).__name__.replace("World", "").lower() or "world",
-                     seed=getattr(world, "seed", None), source=source, world_state=state,
-                     timeline=recorder.to_json())
-
-
-def _preorder(root: Any) -> list[Any]:
-    out = [root]
-    for child in root.children:
-        out.extend(_preorder(child))
-    return out
-
-
-def _in_tree_order(root: Any) -> list[dict[str, Any]]:
-    leaves = []
-    for behaviour in _preorder(root):
-        if isinstance(behaviour, Skill):
-            entry = behaviour.report()
-            entry["path"] = behaviour_path(behaviour)
-            leaves.append(entry)
-    return leaves
 
 
 def mock_objects(spec: TreeSpec, registry: Any = None) -> dict[str, str]:

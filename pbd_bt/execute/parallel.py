@@ -92,7 +92,12 @@ def run_episode(ep: Episode) -> dict[str, Any]:
             kwargs["robot"] = ep.robot
         elif ep.robot != "panda":
             raise InputError(f"robot {ep.robot!r}: this simulator runs the scene's Panda only")
-    rep = run_tree_in_sim(ep.tree, ep.scene, ep.seed, remove=ep.remove, **kwargs)
+    # The tree stage re-grounds a tree in a scene lacking some of its objects; the runner runs it.
+    from pbd_bt.execute.sim.runner import grounded_tree
+
+    tree, subs = grounded_tree(ep.tree, ep.scene, ep.remove)
+    kwargs.setdefault("source", str(ep.tree) if isinstance(ep.tree, (str, Path)) else None)
+    rep = run_tree_in_sim(tree, ep.scene, ep.seed, remove=ep.remove, substitutions=subs, **kwargs)
     if ep.report_path is not None:
         rep.write(ep.report_path)
         from pbd_bt.view.picture import write_beside

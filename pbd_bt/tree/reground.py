@@ -146,3 +146,17 @@ def reground_tree(spec: TreeSpec, scene_objects: Mapping[str, str | None], ontol
     out = replace(spec, root=fix(spec.root), subtrees={k: fix(v) for k, v in spec.subtrees.items()},
                   blackboard=blackboard, objects=objects)
     return out, {s: bindings[s] for s in chosen}
+
+
+def reground_in_scene(spec: TreeSpec, scene_path: Any, remove: Any = (), *, ontology: Any = None,
+                      registry: Any = None) -> tuple[TreeSpec, dict[str, Any]]:
+    """:func:`reground_tree` against a scene file's objects (less ``remove``, objects left out of
+    the run): what a caller (the CLI, the pipeline, a seeds sweep) does before it runs a tree in a
+    scene. Returns ``(tree, substitutions)`` with each substitution as plain data (the run
+    report's ``substitutions``)."""
+    from pbd_bt.tree.grounding import load_scene_objects
+
+    removed = set(remove)
+    scene_objects = {k: v for k, v in load_scene_objects(scene_path).items() if k not in removed}
+    out, bound = reground_tree(spec, scene_objects, ontology, registry=registry)
+    return out, {s: b.to_json() for s, b in bound.items()}
