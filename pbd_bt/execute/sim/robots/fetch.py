@@ -10,8 +10,8 @@ Model files are derived at run time into ``$PBD_BT_CACHE`` (default ``~/.cache/p
   :mod:`~pbd_bt.execute.sim.robots.description`: between the finger pads 1 cm short of their
   tips, z along the fingers = ``gripper_link``'s x, y = the closing axis);
 * ``fetch_plan.urdf`` / ``.srdf`` (mplib 0.1.1): the planar base joints removed (the planner's
-  base pose is where the base stands), continuous joints made revolute with ±π limits (OMPL refuses
-  continuous joints) and a ``<mesh>.convex.stl`` hull (trimesh) beside each collision mesh
+  base pose is where the base stands), continuous joints made revolute with ±2π limits (OMPL
+  refuses continuous joints) and a ``<mesh>.convex.stl`` hull (trimesh) beside each collision mesh
   (mplib loads convex meshes only).
 
 Limits: velocities from the URDF (torso 0.1 m/s; arm 1.256, 1.454, 1.571, 1.521, 1.571, 2.268,
@@ -44,8 +44,11 @@ _BASE_LINKS = frozenset({"root", "root_arm_1_link_1", "root_arm_1_link_2"})
 TCP_LINK = "pbd_tcp"
 #: The TCP's distance (m) from gripper_link's origin along the fingers.
 TCP_OFFSET = 0.02
+#: Limits (rad) the planner gives the continuous roll joints: ±2π, so a tilt that starts near
+#: ±π can roll on (the joints themselves turn without end).
+ROLL_RANGE = 2 * math.pi
 #: Derivation version: bump when the derived files change (it is part of the cache key).
-_DERIVE_VERSION = b"pbd-bt-fetch-2"
+_DERIVE_VERSION = b"pbd-bt-fetch-3"
 #: Height of the base frame (m): the scenes' floor top is 0.78 m below the table top
 #: (:mod:`pbd_bt.execute.sim.env`); the base frame is 1 cm above it, its wheels 4 mm (the planar joints drive it,
 #: the wheels are not simulated, and a floor contact would only add friction).
@@ -116,8 +119,8 @@ def derive_fetch(src_dir: Path | None = None, cache: Path | None = None) -> Path
             lim = jn.find("limit")
             if lim is None:
                 lim = ET.SubElement(jn, "limit", effort="10", velocity="1")
-            lim.set("lower", repr(-math.pi))
-            lim.set("upper", repr(math.pi))
+            lim.set("lower", repr(-ROLL_RANGE))
+            lim.set("upper", repr(ROLL_RANGE))
     ET.ElementTree(root).write(tmp / "fetch_plan.urdf")
     (tmp / "fetch_plan.srdf").write_text(srdf)
     try:

@@ -12,7 +12,7 @@ Else stand-off candidates beside the table are scored:
   collision-free) for a horizontal grasp from the robot's side at the object's mid-height or
   a grasp from above its top (:meth:`StandPlanner.reaches`);
 * best: the most of the scene's other objects reachable too (later jobs then need no drive),
-  then the shortest drive.
+  then targets near 70 % of the reach and a short drive.
 
 No candidate reaches every target: the job fails with ``out_of_reach`` (a typed reason, before
 anything moves). A job that still finds no IK or path from the chosen stand before its arm
@@ -51,6 +51,9 @@ ENOUGH_FEASIBLE = 5
 #: Most stands one job tries (a job that finds no IK / path from one stand before moving the
 #: arm is run again from the next best).
 MAX_STANDS = 3
+#: Stands this close (m) to one a job failed from count as failed too.
+REJECT_RADIUS = 0.2
+
 
 
 @dataclass(frozen=True)
@@ -197,7 +200,14 @@ class StandPlanner:
         return [side, top]
 
     def reaches_all(self, base: Pose, targets: Iterable[ReachTarget]) -> bool:
-        return all(self._key(base, t) not in self._rejected and self.reaches(base, t) for t in targets)
+        return all(not self._near_rejected(base, t) and self.reaches(base, t) for t in targets)
+
+    def _near_rejected(self, base: Pose, t: ReachTarget) -> bool:
+        """Whether a job for ``t`` failed from a stand within :data:`REJECT_RADIUS` of ``base``
+        (its neighbours along the side see the target much the same way)."""
+        p = np.asarray(base.p[:2])
+        return any(n == t.name and k == t.kind and math.hypot(p[0] - x, p[1] - y) < REJECT_RADIUS
+                   for x, y, n, k in self._rejected)
 
     @staticmethod
     def _key(base: Pose, t: ReachTarget) -> tuple:
