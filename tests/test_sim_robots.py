@@ -80,6 +80,7 @@ def slow_panda_plugin(monkeypatch):
 
 
 def test_a_plugin_robot_runs_the_jobs(slow_panda_plugin):
+    from pbd_bt.execute.sim.robots import get_robot
     from pbd_bt.execute.sim.timing import Limits, time_parametrize
     from pbd_bt.execute.sim.world import SimWorld
 
@@ -93,8 +94,7 @@ def test_a_plugin_robot_runs_the_jobs(slow_panda_plugin):
     assert res.status is JobStatus.SUCCESS, res.message
     # Expect: its motions were timed under the plugin's limits: twice the Panda's time on the same path
     m = max(w.motion_log, key=lambda m: m["optimum_s"])
-    fast = time_parametrize(m["waypoints"], Limits.of(__import__("pbd_bt.execute.sim.robots", fromlist=["x"])
-                                                     .get_robot("panda")))
+    fast = time_parametrize(m["waypoints"], Limits.of(get_robot("panda")))
     assert m["optimum_s"] == pytest.approx(2.0 * fast.optimum, rel=0.05)
 
 
