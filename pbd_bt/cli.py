@@ -58,8 +58,15 @@ def main(argv: list[str] | None = None) -> int:
         _check_outputs(args)
         rc = args.func(args)
     except Terminated as exc:
+        # the writers have unwound (temporary files deleted); leave at once: tearing down native
+        # libraries interrupted mid-work (SAPIEN's renderer) can crash the interpreter's exit
         print(f"pbd-bt {args.command}: {exc}", file=sys.stderr)
-        return 128 + exc.signum
+        from pbd_bt.fileio import remove_temporaries
+        remove_temporaries()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        import os
+        os._exit(128 + exc.signum)
     except PbdBtError as exc:
         print(f"pbd-bt {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -29,18 +29,25 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from pbd_bt.errors import InputError, PbdBtError
+from pbd_bt.errors import InputError
 
 #: Temporary files that exist right now (removed on exit or a handled signal).
 _LIVE_TEMPS: set[str] = set()
 
 
-class Terminated(PbdBtError):
-    """The process got SIGTERM/SIGHUP while writing; temporary files were removed."""
+class Terminated(BaseException):
+    """The process got SIGTERM/SIGHUP; raised in the main thread so writers unwind and delete
+    their temporary files. A ``BaseException`` (like ``KeyboardInterrupt``): no ``except
+    Exception`` in a skill or job may swallow it and carry on."""
 
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(f"terminated by signal {signal.Signals(signum).name}; nothing was written")
+
+
+def remove_temporaries() -> None:
+    """Delete every temporary output file that still exists (at exit, on a handled signal)."""
+    _cleanup_temps()
 
 
 def _cleanup_temps() -> None:

@@ -45,7 +45,7 @@ def test_sigterm_during_run_video_leaves_no_files(tmp_path):
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "no temporary video file appeared"
             time.sleep(0.2)
-        time.sleep(1.0)  # rendering frames into it
+        time.sleep(4.0)  # the first skills run and render frames into it
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
     finally:
