@@ -9,7 +9,8 @@
     package ``__init__`` that re-exports its submodules is not a cycle by itself);
 (b) no module uses another module's private names: no ``from X import _name`` and no
     ``X._name`` where ``X`` is an imported module (dunder names such as ``__version__`` are
-    public), anywhere in pbd_bt/ and skills/, function bodies included;
+    public, and so are the few standard-library functions documented with an underscore, such
+    as ``os._exit``), anywhere in pbd_bt/ and skills/, function bodies included;
 (c) every package under pbd_bt/ (and skills/) opens with a docstring saying what it owns.
 """
 
@@ -151,6 +152,10 @@ def test_no_import_cycles():
         " <-> ".join(c) for c in cycles)
 
 
+# Standard-library functions documented as public despite the underscore.
+DOCUMENTED_PUBLIC = {("os", "_exit"), ("sys", "_getframe"), ("sys", "_current_frames")}
+
+
 def _private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
@@ -176,7 +181,8 @@ def _private_uses(module: str, tree: ast.Module) -> list[tuple[str, int]]:
                 if _private(root.attr):
                     break
                 root = root.value
-            if isinstance(root, ast.Name) and root.id in module_names:
+            if isinstance(root, ast.Name) and root.id in module_names \
+                    and (root.id, node.attr) not in DOCUMENTED_PUBLIC:
                 out.append((node.attr, node.lineno))
     return out
 

@@ -8,7 +8,8 @@ behaviour it builds and which BT.CPP v4 element it maps to.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import py_trees
 
@@ -318,7 +319,10 @@ class SkillKind(NodeKind):
     def normalise(self, node: Any, registry: Any) -> Any:
         if isinstance(node.skill, str) and node.skill in registry and isinstance(node.params,
                                                                                  Mapping):
-            return replace(node, params=registry.get(node.skill).normalise_params(node.params))
+            params = registry.get(node.skill).normalise_params(node.params)
+            if params != node.params or any(type(params[k]) is not type(v)
+                                            for k, v in node.params.items()):
+                return replace(node, params=params)
         return node
 
     def inputs(self, node: Any, registry: Any) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -98,7 +98,8 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Callable, ClassVar, Iterator, Mapping, Union
+from collections.abc import Mapping
+from typing import Any, Callable, ClassVar, Iterator, Union
 
 from pbd_bt.skill.base import is_ref, ref_key
 
@@ -393,9 +394,13 @@ def map_children(node: Any, fn: Callable[[Any], Any]) -> Any:
     if hasattr(node, "children"):
         if not isinstance(node.children, tuple):
             return node
-        return replace(node, children=tuple(fn(c) for c in node.children))
+        children = tuple(fn(c) for c in node.children)
+        if all(a is b for a, b in zip(children, node.children)):
+            return node  # unchanged: no copy (normalising a loaded tree copies nothing)
+        return replace(node, children=children)
     if hasattr(node, "child"):
-        return replace(node, child=fn(node.child))
+        child = fn(node.child)
+        return node if child is node.child else replace(node, child=child)
     return node
 
 

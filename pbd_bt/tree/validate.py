@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from pbd_bt.skill.base import is_ref, ref_key
 from pbd_bt.tree.kinds import KindRegistry, default_kinds

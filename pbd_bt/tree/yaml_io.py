@@ -10,7 +10,8 @@ deeper than ``3 * MAX_DEPTH`` and files over ``MAX_FILE_BYTES`` are rejected wit
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping, Sequence as Seq
+from collections.abc import Mapping
+from typing import Any, Sequence as Seq
 
 import yaml
 
@@ -53,10 +54,22 @@ _RESOLVER = yaml.resolver.Resolver()
 # YAML 1.1 implicit types start with one of these characters; any other plain scalar is a string
 # (this skips the regex resolver for names, the bulk of a tree file).
 _MAYBE_TYPED = frozenset("yYnNtTfFoO-+0123456789.~<=")
+# YAML 1.1's implicit null and bool words (yaml.resolver.Resolver's regexes, spelled out)
+_NULL_WORDS = frozenset({"~", "null", "Null", "NULL"})
+_BOOL_WORDS = frozenset({"yes", "Yes", "YES", "no", "No", "NO", "true", "True", "TRUE", "false",
+                         "False", "FALSE", "on", "On", "ON", "off", "Off", "OFF"})
+_NUMBER_START = frozenset("-+0123456789.")
 
 
 def _plain_scalar(value: str) -> Any:
+    """The value of a plain (unquoted) scalar under YAML 1.1's implicit types."""
     if value and value[0] not in _MAYBE_TYPED:
+        return value
+    if not value or value in _NULL_WORDS:
+        return None
+    if value in _BOOL_WORDS:
+        return _CONSTRUCTOR.bool_values[value.lower()]
+    if value[0] not in _NUMBER_START:
         return value
     tag = _RESOLVER.resolve(yaml.ScalarNode, value, (True, False))
     try:
@@ -85,12 +98,13 @@ def _check_event(event: Any) -> None:
 def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
     loader = yaml.CSafeLoader(text)
     scalar_ev, map_ev, seq_ev = yaml.ScalarEvent, yaml.MappingStartEvent, yaml.SequenceStartEvent
-    end_evs = (yaml.MappingEndEvent, yaml.SequenceEndEvent)
+    map_end, seq_end = yaml.MappingEndEvent, yaml.SequenceEndEvent
     limit = 3 * MAX_DEPTH
-    # frames: [YNode, pending key (str | None | _NOKEY), key line, key ok]
+    # frames: [YNode, its container, is a mapping, pending key (or _NOKEY / _BADKEY), key line]
     stack: list[list[Any]] = []
     root: YNode | None = None
     docs = 0
+    nokey, badkey = _NOKEY, _BADKEY
     try:
         get = loader.get_event
         check = loader.check_event
@@ -101,18 +115,38 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                 if event.anchor is not None or event.tag is not None:
                     _check_event(event)
                 value = _plain_scalar(event.value) if event.implicit[0] else event.value
-                node = YNode("scalar", value, event.start_mark.line + 1)
+                line = event.start_mark.line + 1
+                if stack:
+                    frame = stack[-1]
+                    if frame[2] and frame[3] is nokey:  # a mapping key
+                        if isinstance(value, str):
+                            frame[3], frame[4] = value, line
+                        else:
+                            problems.error(None, f"mapping key {value!r} is not a string "
+                                                 f"(quote it)", line=line)
+                            frame[3], frame[4] = badkey, line
+                        continue
+                node = YNode("scalar", value, line)
             elif etype is map_ev or etype is seq_ev:
                 if event.anchor is not None or event.tag is not None:
                     _check_event(event)
                 if len(stack) >= limit:
                     raise _Rejected("nesting too deep", event.start_mark)
-                node = YNode("map" if etype is map_ev else "seq",
-                             {} if etype is map_ev else [], event.start_mark.line + 1)
-                stack.append([node, _NOKEY, 0])
+                is_map = etype is map_ev
+                container: Any = {} if is_map else []
+                node = YNode("map" if is_map else "seq", container, event.start_mark.line + 1)
+                if stack and stack[-1][2] and stack[-1][3] is nokey:  # a collection as a key
+                    problems.error(None, "mapping keys must be plain strings", line=node.line)
+                    stack[-1][3], stack[-1][4] = badkey, node.line
+                    stack.append([node, container, is_map, nokey, 0, True])
+                    continue
+                stack.append([node, container, is_map, nokey, 0])
                 continue
-            elif etype in end_evs:
-                node = stack.pop()[0]
+            elif etype is map_end or etype is seq_end:
+                frame = stack.pop()
+                if len(frame) > 5:  # it was a (rejected) key: the value comes next
+                    continue
+                node = frame[0]
             elif etype is yaml.AliasEvent:
                 raise _Rejected("YAML aliases (*name) are not allowed in tree files",
                                 event.start_mark)
@@ -128,28 +162,18 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                 root = node
                 continue
             frame = stack[-1]
-            parent = frame[0]
-            if parent.kind == "seq":
-                parent.value.append(node)
-            elif frame[1] is _NOKEY:  # this node is a key
-                if node.kind != "scalar":
-                    problems.error(None, "mapping keys must be plain strings", line=node.line)
-                    frame[1], frame[2] = _BADKEY, node.line
-                elif not isinstance(node.value, str):
-                    problems.error(None, f"mapping key {node.value!r} is not a string (quote it)",
-                                   line=node.line)
-                    frame[1], frame[2] = _BADKEY, node.line
+            if not frame[2]:
+                frame[1].append(node)
+                continue
+            key = frame[3]
+            if key is not badkey:
+                entries = frame[1]
+                if key in entries:
+                    problems.error(None, f"duplicate key {key!r} (first at line "
+                                         f"{entries[key][0]})", line=frame[4])
                 else:
-                    frame[1], frame[2] = node.value, node.line
-            else:
-                key = frame[1]
-                if key is not _BADKEY:
-                    if key in parent.value:
-                        problems.error(None, f"duplicate key {key!r} (first at line "
-                                             f"{parent.value[key][0]})", line=frame[2])
-                    else:
-                        parent.value[key] = (frame[2], node)
-                frame[1] = _NOKEY
+                    entries[key] = (frame[4], node)
+            frame[3] = nokey
     finally:
         loader.dispose()
     return root
@@ -168,7 +192,9 @@ _BADKEY = _Marker("<bad key>")
 
 
 def compose_yaml(text: str, problems: ProblemLog) -> YNode | None:
-    """The document as YNodes (None if empty or unreadable; problems are logged)."""
+    """The document as YNodes (None if empty or unreadable; problems are logged). libyaml
+    parses in C; the events are composed here, so the first anchor, alias or tag is rejected
+    with its line before anything else is built."""
     try:
         return _compose_events(text, problems)
     except _Rejected as exc:
