@@ -1,4 +1,5 @@
-"""``pbd-bt bench compile``: compile + validate time for a 20-action sequence (median of repeats)."""
+"""``pbd-bt bench compile``: compile + validate time for a 20-action sequence, and loading +
+validating its YAML tree file (libyaml C parser; goal 5 ms), medians of repeats."""
 
 from __future__ import annotations
 
@@ -35,12 +36,12 @@ def bench_compile(quick: bool = False) -> dict[str, Any]:
     reps = 5 if quick else 20
     compile_actions(seq, registry=reg)  # warm-up (imports)
 
-    def med(fn) -> float:
+    def med(fn, clock=time.perf_counter) -> float:
         ts = []
         for _ in range(reps):
-            t = time.perf_counter()
+            t = clock()
             fn()
-            ts.append(time.perf_counter() - t)
+            ts.append(clock() - t)
         return statistics.median(ts) * 1000
 
     spec = compile_actions(seq, registry=reg).spec
@@ -52,5 +53,10 @@ def bench_compile(quick: bool = False) -> dict[str, Any]:
         "validate_ms": round(med(lambda: check_tree(spec, reg)), 2),
         "yaml_dump_ms": round(med(lambda: dumps_tree(spec, reg)), 2),
         "yaml_load_validate_ms": round(med(lambda: loads_tree(text, registry=reg)), 2),
+        # CPU time of the same: what the code costs, less what a busy machine adds
+        "yaml_load_validate_cpu_ms": round(med(lambda: loads_tree(text, registry=reg),
+                                               time.process_time), 2),
+        "yaml_bytes": len(text.encode()),
+        "yaml_goal_ms": 5,
         "goal_ms": 50,
     }
