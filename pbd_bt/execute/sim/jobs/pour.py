@@ -37,8 +37,39 @@ class PourJob(SimJob):
     """
 
     def run(self):
-        w = self.world
-        env = self.env
+        src, dst = self._source_and_target()
+        tilt, tilt_min, tilt_pref = self._asked_tilt(src)
+        hold = float(self.param("duration"))
+        lip_h = float(self.param("pour_height"))  # the lip's height above the target's rim (m)
+        n0 = self._left_in(src)
+        if n0 == 0:
+            raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is empty")
+        self.phase = "plan"
+        self.world.sync_planner()
+        segs, tilt_path, tilt = self._plan(src, dst, tilt, tilt_min, tilt_pref, lip_h)
+        self.metrics.setdefault("planner", []).append("carry" if len(segs) == 1 else "carry-via")
+        self.phase = "move"
+        for seg in segs:
+            yield from self.follow(self.time_path(seg))
+        self.phase = "tilt"
+        # Tilt no faster than ~90 deg/s, so the stream stays a stream.
+        t_tilt = max(0.8, math.degrees(tilt) / 90.0)
+        tp = self.time_path(tilt_path, stretch_to=t_tilt)
+        yield from self.follow(tp, transit=False)
+        self.phase = "hold"
+        yield from self.wait(hold)
+        yield from self._hold_while_flowing(src)
+        self.phase = "untilt"
+        back = tilt_path[::-1].copy()
+        yield from self.follow(self.time_path(back, stretch_to=0.6 * t_tilt), transit=False)
+        self.phase = "settle"
+        yield from self.wait(0.6)
+        return self._outcome(src, dst, n0, tilt)
+
+    # -- steps ------------------------------------------------------------------------------------
+    def _source_and_target(self) -> tuple[str, str]:
+        """The held container and the target container (PRECONDITION / OBJECT_MISSING otherwise)."""
+        w, env = self.world, self.env
         src = self.params.get("object") or w.held
         if src is None:
             raise JobFailed(FailureReason.PRECONDITION, "pour: the gripper holds nothing")
@@ -56,6 +87,12 @@ class PourJob(SimJob):
             raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is not a container")
         if do.geometry.interior is None:
             raise JobFailed(FailureReason.PRECONDITION, f"pour: {dst} cannot receive (not a container)")
+        return src, dst
+
+    def _asked_tilt(self, src: str) -> tuple[float, float, float]:
+        """(tilt, least tilt that drains the source, preferred tilt), rad: the port's
+        ``tilt_angle``, at least what a necked source needs."""
+        so = self.env.objects[src]
         tilt = math.radians(float(self.param("tilt_angle")))
         # A narrow-necked container (a bottle) only empties past its shoulder's slope.
         # PhysX averages the two materials' friction coefficients.
@@ -64,36 +101,36 @@ class PourJob(SimJob):
         tilt_min = min(drain_tilt(so.geometry, mu), MAX_POUR_TILT)
         tilt_pref = min(tilt_min + math.radians(7), MAX_POUR_TILT) if tilt_min > 0 else 0.0
         tilt = float(np.clip(max(tilt, tilt_pref), math.radians(20), max(math.radians(150), tilt_pref)))
-        hold = float(self.param("duration"))
-        threshold = w.pour_threshold
-        # pour_height: the lip's height above the target's rim (m).
-        lip_h = float(self.param("pour_height"))
-        pts = env.particle_positions(src)
-        in_src = count_inside(pts, so.geometry, so.pose())
-        n0 = int(in_src.sum())
-        if n0 == 0:
-            raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is empty")
-        self.phase = "plan"
-        w.sync_planner()
-        g_in_tcp = w.grasp_in_tcp
-        assert g_in_tcp is not None
-        dpose = do.pose()
-        spose = so.pose()
-        base = np.asarray(env.base_pose.p[:2])
+        return tilt, tilt_min, tilt_pref
+
+    def _left_in(self, src: str) -> int:
+        """How many particles are inside the source now."""
+        so = self.env.objects[src]
+        return int(count_inside(self.env.particle_positions(src), so.geometry, so.pose()).sum())
+
+    def _sides(self, spose: Any, dpose: Any) -> list[float]:
+        """Sides of the target (angles about its axis, rad) to pour from, best first: toward the
+        source's current place, the robot, and between; last, every side (30 deg apart)."""
+        base = np.asarray(self.env.base_pose.p[:2])
         c = np.asarray(dpose.p[:2])
-        # Sides of the target to pour from: toward the source's current place, the robot, and between.
         a_src = math.atan2(spose.p[1] - c[1], spose.p[0] - c[0])
         a_rob = math.atan2(base[1] - c[1], base[0] - c[0])
         angles = []
         for a in (a_src, a_rob, (a_src + a_rob) / 2 if abs(a_src - a_rob) < math.pi else a_src + math.pi / 4):
             for da in (0.0, 0.5, -0.5, 1.0, -1.0):
                 angles.append(a + da)
-        # ... and, last, every side of the target (a ring, 30 deg apart).
         angles += [a_src + math.pi + k * math.pi / 6 for k in range(12)]
-        # Lip directions in the source's frame, best first. The lip must be away from the hand:
-        # a Panda hand is 20 cm long along its finger-closing axis, so pouring over a wall a
-        # finger holds sends the stream onto the hand. Side grasp: the wall opposite the palm;
-        # handle: the front; from above (rim, top): the wall opposite the one held.
+        return angles
+
+    def _lip_directions(self, src: str) -> list[np.ndarray]:
+        """Lip directions in the source's frame, best first. The lip must be away from the hand:
+        a Panda hand is 20 cm long along its finger-closing axis, so pouring over a wall a
+        finger holds sends the stream onto the hand. Side grasp: the wall opposite the palm;
+        handle: the front; from above (rim, top): the wall opposite the one held."""
+        w = self.world
+        so = self.env.objects[src]
+        g_in_tcp = w.grasp_in_tcp
+        assert g_in_tcp is not None
         R_obj_tcp = quat_to_mat(g_in_tcp.q).T  # TCP frame -> object frame
         y_in_obj = R_obj_tcp @ np.array([0.0, 1.0, 0.0])
         z_in_obj = R_obj_tcp @ np.array([0.0, 0.0, 1.0])
@@ -106,6 +143,7 @@ class PourJob(SimJob):
 
         kind = w.grasp_kind
         raw: list[np.ndarray | None]
+
         def between(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
             return None if a is None or b is None else horiz(a + b)
 
@@ -137,15 +175,13 @@ class PourJob(SimJob):
                 if not any(np.allclose(v, u) for u in snapped):
                     snapped.append(v)
             dirs = snapped
-        pl = w.planner
-        q_now = self.arm_q()
-        tcp_now = env.tcp_pose()
-        yaw_now = yaw_of(spose.q)
-        # Cheapest first: little yaw change of the source (the wrist turns less), then close to
-        # the side the source comes from.
-        # If the asked tilt is out of the wrist's reach, a steeper one pours as well; a slightly
-        # smaller one is the last resort (near 90 deg particles rest on the nearly level wall).
-        # A necked source: a steeper tilt, else the least one that still drains it.
+        return dirs
+
+    @staticmethod
+    def _tilt_choices(tilt: float, tilt_min: float, tilt_pref: float) -> list[float]:
+        """The asked tilt first. If it is out of the wrist's reach, a steeper one pours as well; a
+        slightly smaller one is the last resort (near 90 deg particles rest on the nearly level
+        wall). A necked source: a steeper tilt, else the least one that still drains it."""
         alt = (tilt + math.radians(15), tilt - math.radians(8)) if tilt_min == 0.0 else \
             (min(tilt + math.radians(8), MAX_POUR_TILT), tilt_min)
         tilts = [tilt]
@@ -153,9 +189,21 @@ class PourJob(SimJob):
             if max(math.radians(100), tilt_min - 1e-6) <= t <= max(math.radians(150), tilt_pref) \
                     and all(abs(t - u) > 1e-6 for u in tilts):
                 tilts.append(t)
+        return tilts
+
+    def _candidates(self, src: str, dst: str, tilts: list[float], lip_h: float) -> list[tuple[float, float, Any]]:
+        """(cost, tilt, pour poses) of every tilt x lip direction x side, cheapest first per tilt
+        (little yaw change of the source: the wrist turns less; then close to the side the source
+        comes from); the best 90 of the asked tilt, 30 of each other."""
+        w, env = self.world, self.env
+        so, do = env.objects[src], env.objects[dst]
+        spose, dpose = so.pose(), do.pose()
+        angles = self._sides(spose, dpose)
+        dirs = self._lip_directions(src)
+        yaw_now = yaw_of(spose.q)
         # The hand moves with the source: its fingers and palm must clear the table and the
         # target's rim as well while the source tilts.
-        hand_pts = gripper_points(g_in_tcp, float(np.sum(env.qpos()[env.dof:])), w.robot)
+        hand_pts = gripper_points(w.grasp_in_tcp, float(np.sum(env.qpos()[env.dof:])), w.robot)
         cands = []
         for j, th in enumerate(tilts):
             batch = []
@@ -168,55 +216,63 @@ class PourJob(SimJob):
                     batch.append((dyaw + 0.05 * (k % 5) + 0.5 * i + ring, th, geo))
             batch.sort(key=lambda c: c[0])
             cands += batch[: 90 if j == 0 else 30]
+        return cands
+
+    def _tilt_path(self, q_up: np.ndarray, tcp_poses: list[Any]) -> tuple[np.ndarray | None, str, str]:
+        """The joint path of the tilt: forward from the upright pose (IK branch nearest the arm
+        now), else backward from the fully tilted pose solved with the most joint room (the
+        wrist's limits usually bind at the end of the tilt), which fixes the upright
+        configuration. (path or None, why forward failed, why backward failed)."""
+        pl = self.world.planner
+        tilt_path = None
+        path, why = self.timed_plan(pl.cartesian_path, q_up, tcp_poses[1:], max_jump=0.35)
+        if path is not None:
+            tilt_path = np.vstack([q_up, path])
+        else:
+            ups, _ = self.timed_plan(pl.ik, tcp_poses[0], q_up, restarts=10, return_all=True)
+            for qu in list(ups or [])[:3]:
+                if np.max(np.abs(qu - q_up)) < 0.05:
+                    continue
+                path, why = self.timed_plan(pl.cartesian_path, qu, tcp_poses[1:], max_jump=0.35)
+                if path is not None:
+                    tilt_path = np.vstack([qu, path])
+                    break
+        why_fwd = why
+        if tilt_path is None:
+            ends, _ = self.timed_plan(pl.ik, tcp_poses[-1], q_up, restarts=12, prefer_room=True,
+                                      return_all=True)
+            for qe in list(ends or [])[:3]:
+                rev, why = self.timed_plan(pl.cartesian_path, qe, tcp_poses[-2::-1], max_jump=0.35)
+                if rev is not None:
+                    tilt_path = np.vstack([qe, rev])[::-1].copy()
+                    break
+        return tilt_path, why_fwd, why
+
+    def _plan(self, src: str, dst: str, tilt: float, tilt_min: float, tilt_pref: float, lip_h: float
+              ) -> tuple[list[np.ndarray], np.ndarray, float]:
+        """A side of the target and a lip direction with IK along the whole tilt and an upright
+        carrying path there: (carrying segments, tilt path after its first point, tilt). A quick
+        pass over every candidate (no RRT in the carrying plans), then a thorough one over the
+        best few whose tilt was feasible. NO_IK / NO_PATH when none works."""
+        w, env = self.world, self.env
+        g_in_tcp = w.grasp_in_tcp
+        assert g_in_tcp is not None
+        cands = self._candidates(src, dst, self._tilt_choices(tilt, tilt_min, tilt_pref), lip_h)
+        pl = w.planner
+        q_now = self.arm_q()
+        tcp_now = env.tcp_pose()
         chosen = None
         n_ik = 0
         stats = {"no_ik": 0, "no_carry": 0, "no_tilt": 0}
-        # Quick pass over every candidate (no RRT in the carrying plans), then a thorough one
-        # over the best few whose tilt was feasible.
-        tilt_ok: list[tuple[float, Any]] = []
-        for _, th, geo in cands + [(None, None, None)]:
-            if geo is None:
-                if chosen is not None or not tilt_ok:
-                    break
-                for th2, geo2, tp2 in tilt_ok[:4]:
-                    segs, _ = self.carry_plan(q_now, tcp_now, tp2[0], q_goal=tp2[1][0], thorough=True)
-                    if segs is not None:
-                        chosen = (geo2, segs, tp2[1][1:])
-                        tilt = th2
-                        break
-                break
+        tilt_ok: list[tuple[float, Any, Any]] = []
+        for _, th, geo in cands:
             tcp_poses = [p * g_in_tcp.inv() for p in geo.poses]
             q_up, why = self.timed_plan(pl.ik, tcp_poses[0], q_now, restarts=6)
             if q_up is None:
                 stats["no_ik"] += 1
                 continue
             n_ik += 1
-            # The tilt path: forward from the upright pose (IK branch nearest the arm now), else
-            # backward from the fully tilted pose solved with the most joint room (the wrist's
-            # limits usually bind at the end of the tilt), which fixes the upright configuration.
-            tilt_path = None
-            why_fwd = why = ""
-            path, why = self.timed_plan(pl.cartesian_path, q_up, tcp_poses[1:], max_jump=0.35)
-            if path is not None:
-                tilt_path = np.vstack([q_up, path])
-            else:
-                ups, _ = self.timed_plan(pl.ik, tcp_poses[0], q_up, restarts=10, return_all=True)
-                for qu in list(ups or [])[:3]:
-                    if np.max(np.abs(qu - q_up)) < 0.05:
-                        continue
-                    path, why = self.timed_plan(pl.cartesian_path, qu, tcp_poses[1:], max_jump=0.35)
-                    if path is not None:
-                        tilt_path = np.vstack([qu, path])
-                        break
-            why_fwd = why
-            if tilt_path is None:
-                ends, _ = self.timed_plan(pl.ik, tcp_poses[-1], q_up, restarts=12, prefer_room=True,
-                                           return_all=True)
-                for qe in list(ends or [])[:3]:
-                    rev, why = self.timed_plan(pl.cartesian_path, qe, tcp_poses[-2::-1], max_jump=0.35)
-                    if rev is not None:
-                        tilt_path = np.vstack([qe, rev])[::-1].copy()
-                        break
+            tilt_path, why_fwd, why = self._tilt_path(q_up, tcp_poses)
             if tilt_path is None:
                 stats["no_tilt"] += 1
                 if DEBUG:
@@ -230,43 +286,40 @@ class PourJob(SimJob):
                 stats["no_carry"] += 1
                 tilt_ok.append((th, geo, (tcp_poses[0], tilt_path)))
                 continue
-            chosen = (geo, segs, tilt_path[1:])
-            tilt = th
+            chosen = (segs, tilt_path[1:], th)
             break
+        if chosen is None:
+            for th2, _geo2, tp2 in tilt_ok[:4]:
+                segs, _ = self.carry_plan(q_now, tcp_now, tp2[0], q_goal=tp2[1][0], thorough=True)
+                if segs is not None:
+                    chosen = (segs, tp2[1][1:], th2)
+                    break
         if chosen is None:
             reason = FailureReason.NO_PATH if n_ik else FailureReason.NO_IK
             raise JobFailed(reason, f"pour {src} into {dst}: no reachable pouring pose (of {len(cands)} "
-                                f"candidates: {stats['no_ik']} without IK upright, {stats['no_carry']} without an "
-                                f"upright carrying path, {stats['no_tilt']} without a tilt path)")
-        geo, segs, tilt_path = chosen
-        self.metrics.setdefault("planner", []).append("carry" if len(segs) == 1 else "carry-via")
-        self.phase = "move"
-        for seg in segs:
-            yield from self.follow(self.time_path(seg))
-        self.phase = "tilt"
-        # Tilt no faster than ~90 deg/s, so the stream stays a stream.
-        t_tilt = max(0.8, math.degrees(tilt) / 90.0)
-        tp = self.time_path(tilt_path, stretch_to=t_tilt)
-        yield from self.follow(tp, transit=False)
-        self.phase = "hold"
-        yield from self.wait(hold)
-        # Keep pouring while the stream still runs (a narrow neck lets particles out one by
-        # one), up to POUR_EXTRA_S more: stop once nothing left the source for 0.5 s.
+                                    f"candidates: {stats['no_ik']} without IK upright, {stats['no_carry']} without an "
+                                    f"upright carrying path, {stats['no_tilt']} without a tilt path)")
+        return chosen
+
+    def _hold_while_flowing(self, src: str):
+        """Keep pouring while the stream still runs (a narrow neck lets particles out one by
+        one), up to POUR_EXTRA_S more: stop once nothing left the source for 0.5 s."""
         t_extra = 0.0
-        left = int(count_inside(env.particle_positions(src), so.geometry, so.pose()).sum())
+        left = self._left_in(src)
         quiet = 0.0
         while left > 0 and t_extra < POUR_EXTRA_S and quiet < 0.5:
             yield from self.wait(0.25)
             t_extra += 0.25
-            now = int(count_inside(env.particle_positions(src), so.geometry, so.pose()).sum())
+            now = self._left_in(src)
             quiet = 0.0 if now < left else quiet + 0.25
             left = now
         self.metrics["hold_extra_s"] = round(t_extra, 3)
-        self.phase = "untilt"
-        back = tilt_path[::-1].copy()
-        yield from self.follow(self.time_path(back, stretch_to=0.6 * t_tilt), transit=False)
-        self.phase = "settle"
-        yield from self.wait(0.6)
+
+    def _outcome(self, src: str, dst: str, n0: int, tilt: float) -> JobResult:
+        """Count where the particles are: SPILLED if fewer than the world's ``pour_threshold``
+        of those in the source reached the target."""
+        env, threshold = self.env, self.world.pour_threshold
+        so, do = env.objects[src], env.objects[dst]
         pts = env.particle_positions(src)
         in_dst = count_inside(pts, do.geometry, do.pose())
         in_src = count_inside(pts, so.geometry, so.pose())
@@ -278,6 +331,5 @@ class PourJob(SimJob):
                             transfer_fraction=round(frac, 4), tilt_deg=round(math.degrees(tilt), 2))
         if frac < threshold:
             raise JobFailed(FailureReason.SPILLED, f"pour {src} into {dst}: only {moved}/{n0} particles "
-                                               f"({frac:.0%}) reached {dst}, need {threshold:.0%}")
+                                                   f"({frac:.0%}) reached {dst}, need {threshold:.0%}")
         return JobResult.success(f"poured {moved}/{n0} particles of {src} into {dst}")
-
