@@ -274,3 +274,89 @@ def test_xml_lines_point_into_the_file(tmp_path):
     line = next(i for i, l in enumerate(text.splitlines(), 1) if "watring_can" in l)
     assert info.value.problems[0].line == line
     assert "not among the declared objects" in str(info.value)
+
+
+# ---- BT.CPP's standard nodes -----------------------------------------------------------------
+
+STANDARD = """<?xml version="1.0"?>
+<root BTCPP_format="4" main_tree_to_execute="Main">
+  <BehaviorTree ID="Main">
+    <Sequence>
+      <Script code="tilt:=95.5; where:='0.4;0.1;0.05'"/>
+      <SetBlackboard output_key="who" value="cup"/>
+      <ReactiveSequence name="hold">
+        <ForceSuccess><grasp object="cup"/></ForceSuccess>
+      </ReactiveSequence>
+      <Fallback name="pour_or_not">
+        <ForceFailure><Action ID="pour" object="cup" target="pot" tilt_angle="{tilt}"/></ForceFailure>
+        <KeepRunningUntilFailure name="once">
+          <Inverter><place object="{who}" location="pose" pose="{where}"/></Inverter>
+        </KeepRunningUntilFailure>
+      </Fallback>
+    </Sequence>
+  </BehaviorTree>
+</root>
+"""
+
+
+def test_import_reads_btcpp_standard_nodes():
+    from pbd_bt.execute.mock import run_mock
+    from pbd_bt.tree import (ForceFailure, ForceSuccess, KeepRunningUntilFailure, ReactiveSequence,
+                             dumps_tree, loads_tree)
+
+    spec = from_xml(STANDARD, path="std.xml")
+    # leading Script / SetBlackboard become initial values, typed by the ports that read them
+    assert spec.blackboard == {"tilt": 95.5, "where": (0.4, 0.1, 0.05), "who": "cup"}
+    hold, choose = spec.root.children
+    assert isinstance(hold, ReactiveSequence) and isinstance(hold.children[0], ForceSuccess)
+    assert isinstance(choose.children[0], ForceFailure)
+    assert isinstance(choose.children[1], KeepRunningUntilFailure)
+    assert loads_tree(dumps_tree(spec)) == spec and from_xml(to_xml(spec)) == spec
+    report, world = run_mock(spec)
+    # pour runs and is forced to fail; place succeeds, the inverter fails it, which ends the loop
+    assert [e["node"] for e in world.events if e["event"] == "start"] == ["grasp", "pour", "place"]
+    assert report.status == "failure" and world.placed["cup"] == "pose [0.4, 0.1, 0.05]"
+
+
+@pytest.mark.parametrize("body, message", [
+    ('<Delay delay_msec="10"><grasp object="cup"/></Delay>',
+     "b.xml:3: BT.CPP node <Delay> has no pbd-bt node kind"),
+    ('<Precondition if="x" else="FAILURE"><grasp object="cup"/></Precondition>',
+     "b.xml:3: BT.CPP node <Precondition> has no pbd-bt node kind"),
+    ('<Sequence>\n<grasp object="cup"/>\n<Script code="a:=1"/>\n</Sequence>',
+     "b.xml:5: <Script> is read only as an initial blackboard value"),
+    ('<Sequence>\n<Script code="a:=b+1"/>\n<grasp object="cup"/>\n</Sequence>',
+     "b.xml:4: Script a: 'b+1' is not a literal"),
+    ('<Sequence>\n<SetBlackboard output_key="a" value="{b}"/>\n<grasp object="cup"/>\n</Sequence>',
+     "b.xml:4: SetBlackboard value '{b}': copying entries"),
+    ('<Sequence>\n<grasp object="cup" hand="{h}"/>\n</Sequence>',
+     "b.xml:4: grasp 'grasp': port hand reads {h}, which nothing sets before it"),
+])
+def test_import_rejects_what_it_cannot_express_with_file_and_line(body, message):
+    text = f'<root BTCPP_format="4">\n<BehaviorTree ID="M">\n{body}\n</BehaviorTree>\n</root>\n'
+    with pytest.raises(ValidationError) as info:
+        from_xml(text, path="b.xml")
+    assert str(info.value).startswith(message), str(info.value)
+
+
+def test_a_groot_style_resave_still_runs():
+    """Groot2 drops comments and elements it does not know: the initial values are Script
+    nodes, so the tree still runs; only pbd-bt's optional metadata is gone."""
+    from pbd_bt.execute.mock import run_mock
+    from pbd_bt.tree import strip_to_btcpp
+
+    spec = load_tree(data_dir("trees") / "watering_plant.yaml")
+    again = from_xml(strip_to_btcpp(to_xml(spec)))
+    assert again.blackboard == spec.blackboard
+    assert again.root == _without_provenance(spec.root)
+    assert again.objects == {} and again.scene is None
+    report, _ = run_mock(again)
+    assert report.status == "success"
+
+
+def _without_provenance(node):
+    import dataclasses
+
+    from pbd_bt.tree import map_children
+
+    return dataclasses.replace(map_children(node, _without_provenance), provenance=None)
