@@ -540,3 +540,47 @@ def test_the_schema_example_in_the_module_docstring_is_valid():
     assert spec.scene == "plant_watering" and spec.subtrees
     report, _ = run_mock(spec)
     assert report.status == "success"
+
+
+@pytest.mark.parametrize("text, message, line", [
+    ("format: pbd_bt.tree/1\nname: a\nbase: &b {x: 1}\nroot: *b\n", "anchors (&b)", 3),
+    ("format: pbd_bt.tree/1\nname: a\nroot: *b\n", "aliases (*name)", 3),
+    ("format: pbd_bt.tree/1\nname: a\nroot: !!map {name: x}\n", "YAML tags are not allowed", 3),
+    ("format: pbd_bt.tree/1\nname: a\nroot: " + "[" * 300 + "]" * 300 + "\n", "nesting too deep", 3),
+    ("format: pbd_bt.tree/1\nname: a\nroot:\n" + "".join(" " * i + "- \n" for i in range(1, 400)),
+     "nesting too deep", None),
+])
+def test_the_fast_loader_keeps_the_hostile_input_protections(text, message, line):
+    """libyaml parses; the composer still refuses anchors, aliases, tags and deep nesting."""
+    with pytest.raises(ValidationError) as info:
+        loads_tree(text, path="h.yaml")
+    assert message in str(info.value)
+    if line is not None:
+        assert str(info.value).startswith(f"h.yaml:{line}:")
+
+
+def test_the_fast_loader_refuses_huge_text():
+    from pbd_bt.tree.spec import MAX_FILE_BYTES
+
+    with pytest.raises(ValidationError, match="too large"):
+        loads_tree("format: pbd_bt.tree/1\n#" + "x" * MAX_FILE_BYTES + "\n")
+
+
+def test_loading_the_20_action_tree_is_fast():
+    """Issue 14 point 7: load + validate the compiled 20-action tree; the goal is 5 ms on an idle
+    machine. Asserted as CPU time with a margin for a shared CI machine (the old pure-Python
+    loader took ~85 ms CPU where this takes ~11 ms under heavy load); see docs/trees.md."""
+    import statistics
+    import time
+
+    from pbd_bt.tree.bench import twenty_actions
+    from pbd_bt.tree.compile import compile_actions
+
+    text = dumps_tree(compile_actions(twenty_actions()).spec)
+    loads_tree(text)
+    times = []
+    for _ in range(15):
+        t = time.process_time()
+        loads_tree(text)
+        times.append(time.process_time() - t)
+    assert statistics.median(times) * 1000 < 25
