@@ -32,15 +32,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: argparse destinations that name an output file (in every command that has them).
-OUTPUT_ARGS = ("output", "xml", "video", "png", "svg", "json", "overlay_out", "report", "target")
+#: argparse destinations that name output files, per command (``-o/--output`` in every command).
+OUTPUT_ARGS = {"run": ("output", "video"), "compile": ("output", "xml"), "show": ("png", "svg"),
+               "convert": ("target",), "plot": ("output", "overlay_out"), "evaluate": ("json", "output"),
+               "bench": ("json",), "evaluate-rendered": ("report",), "evaluate-clips": ("json", "output")}
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
     """Before any work: every output target must be (or become) a regular file in a writable
     folder — a device, FIFO, symlink or folder is refused (:func:`pbd_bt.fileio.check_output_path`)."""
     from pbd_bt.fileio import check_output_path
-    for dest in OUTPUT_ARGS:
+    for dest in OUTPUT_ARGS.get(args.command, ("output",)):
         value = getattr(args, dest, None)
         if isinstance(value, str) and value != "-":
             check_output_path(value, what="output" if dest in ("output", "target") else f"--{dest.replace('_', '-')}")

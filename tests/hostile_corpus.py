@@ -709,11 +709,29 @@ def _argument_cases(c: _Corpus, good_demo: str, good_actions: str, good_scene: s
                                         "-o", out], absent=[out])
     arg("compile-retries-zero", ["compile", good_actions, "-o", out, "--retries", "0"], absent=[out])
     arg("compile-retries-nan", ["compile", good_actions, "-o", out, "--retries", "nan"], absent=[out])
-    arg("render-seed-negative", ["render", "plant_watering", "--seed", "-1", "-o", out], absent=[out])
-    arg("render-size-zero", ["render", "plant_watering", "--size", "0", "0", "-o", out], absent=[out])
-    arg("render-crf-99", ["render", "plant_watering", "--crf", "99", "-o", out], absent=[out])
+    arg("render-seed-negative", ["render-demo", "plant_watering", "--seed", "-1", "-o", out], absent=[out])
+    arg("render-size-zero", ["render-demo", "plant_watering", "--size", "0", "0", "-o", out], absent=[out])
+    arg("render-crf-99", ["render-demo", "plant_watering", "--crf", "99", "-o", out], absent=[out])
     arg("demo-seed-negative", ["demo", "--seed", "-1", "--out", str(c.path("args/demo_out"))],
         absent=[str(c.path("args/demo_out"))])
+    arg("observe-text-video", ["observe", video, "--detector", "none", "--hands", "none", "-o", out], "binary",
+        absent=[out])
+    imgs = c.path("args/images")
+    imgs.mkdir(parents=True, exist_ok=True)
+    (imgs / "0001.png").write_text("not an image\n")
+    arg("observe-non-image-folder", ["observe", str(imgs), "--detector", "none", "--hands", "none", "-o", out],
+        "binary", absent=[out])
+    clip = str(REPO / "pbd_bt" / "data" / "demos" / "watering_plant.mp4")
+    for cid, text, cls in [("alias", ALIAS_BOMB, "memory"), ("nan", "objects: [{name: x, hsv: [[[0, 0, 0], [.nan, 1, 1]]]}]\n",
+                                                              "nonfinite"), ("binary", b"\xff\xfe\x00", "binary"),
+                           ("tag", "objects: !!python/object/apply:os.system [true]\n", "tag")]:
+        cfg = c.write(f"args/colour_{cid}.yaml", text)
+        arg(f"observe-colour-config-{cid}", ["observe", clip, "--detector", f"colour:{cfg}", "--hands", "none",
+                                             "-o", out], cls, absent=[out])
+        script = c.write(f"args/script_{cid}.yaml", text)
+        arg(f"render-demo-script-{cid}", ["render-demo", "plant_watering", "--script", script, "-o", out + ".mp4"],
+            cls, absent=[out + ".mp4"])
+    arg("view-port-negative", ["view", TREE, "--port", "-1"])
     arg("missing-input", ["recognise", str(c.path("args/nope.demo.json")), "-o", out], absent=[out])
     arg("input-is-video", ["recognise", video, "-o", out], absent=[out])
 

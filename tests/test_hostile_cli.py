@@ -68,7 +68,7 @@ def test_corpus_covers_every_class_with_200_cases():
         assert kinds[cls] >= 1, f"no case of class {cls}"
     commands = Counter(c.argv[0] for c in CASES)
     for cmd in ("import", "recognise", "compile", "evaluate", "plot", "validate", "run", "evaluate-sim",
-                "convert", "show", "observe", "render"):
+                "convert", "show", "observe", "render-demo", "demo"):
         assert commands[cmd] >= 1, f"no case for {cmd}"
 
 

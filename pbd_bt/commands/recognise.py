@@ -15,7 +15,7 @@ def _input_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=["demo", "kit-bimacs", "openpose", "something-else"],
                    help="input format (autodetected)")
     p.add_argument("--video", help="Something-Else: the video id in the annotation file")
-    p.add_argument("--image-size", type=int, nargs=2, metavar=("W", "H"),
+    p.add_argument("--image-size", type=cliargs.number(1, 100_000, integer=True), nargs=2, metavar=("W", "H"),
                    help="Something-Else: image size in pixels (boxes are clipped to it)")
     p.add_argument("--names", action="append", metavar="LABEL=NAME",
                    help="rename an object label before recognition (free text; mapped to the ontology "

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pbd_bt import cliargs
+
 import argparse
 from typing import Any
 
@@ -24,7 +26,7 @@ def register(subparsers: Any) -> None:
                    help="skip the recogniser's timeline plot of the demonstration (no re-recognition)")
     p.add_argument("--picture", metavar="SVG|PNG", help="also write the tree with final statuses and counts")
     p.add_argument("--serve", action="store_true", help="then serve the page on http://127.0.0.1:PORT/")
-    p.add_argument("--port", type=int, default=8000, help="port for --serve (default 8000; 0: any free)")
+    p.add_argument("--port", type=cliargs.number(0, 65535, integer=True), default=8000, help="port for --serve (default 8000; 0: any free)")
     p.set_defaults(func=cmd_view)
 
 
