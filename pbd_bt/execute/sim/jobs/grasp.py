@@ -185,34 +185,63 @@ class GraspJob(SimJob):
         assert name is not None
         if w.held == name:
             return JobResult.success(f"already holding {name}")
+        self._check(name)
+        self.phase = "plan"
+        w.sync_planner()
+        yield from self._clear_hand(name)
+        stand_off = float(self.param("approach_height"))  # m, stand-off before the final approach
+        lift_h = float(self.param("lift_height"))  # m, lift after closing
+        cand, q_pre, app = self._choose(name, stand_off, lift_h)
+        self.metrics["grasp_kind"] = cand.kind
+        path = self.plan_to(q_pre, what=f"to the grasp stand-off of {name}")
+        self.phase = "approach"
+        if abs(self.env.gripper_target - cand.opening / 2) > 1e-3:
+            yield from self.move_gripper(cand.opening, max_s=0.4)
+        for tp in self.timed_checked(path):
+            yield from self.follow(tp)
+        yield from self.follow(self.time_path(app))
+        self.phase = "close"
+        yield from self._close(name, cand, stand_off)
+        w.attach(name)
+        w.grasp_kind = cand.kind
+        self.phase = "lift"
+        yield from self._lift(name, lift_h)
+        up = f", turned upright from {self.metrics['uprighted_from_deg']:.0f} deg" if "uprighted_from_deg" in self.metrics else ""
+        return JobResult.success(f"holding {name} ({cand.kind} grasp{up})")
+
+    # -- steps ------------------------------------------------------------------------------------
+    def _check(self, name: str) -> None:
+        """PRECONDITION (the hand is busy), NO_IK (nothing to grasp), OBJECT_LOST (off the table)."""
+        w = self.world
         if w.held is not None:
             raise JobFailed(FailureReason.PRECONDITION, f"grasp {name}: the gripper already holds {w.held}")
         obj = self.env.objects[name]
-        geom = obj.geometry
-        if not geom.grasps:
+        if not obj.geometry.grasps:
             raise JobFailed(FailureReason.NO_IK, f"grasp {name}: no graspable feature on a {obj.spec.shape}")
         where = object_outside_table(w, name)
         if where:
             raise JobFailed(FailureReason.OBJECT_LOST, f"grasp {name}: {where}")
-        self.phase = "plan"
-        w.sync_planner()
-        yield from self._clear_hand(name)
+
+    def _choose(self, name: str, stand_off: float, lift_h: float) -> tuple[GraspCandidate, np.ndarray, np.ndarray]:
+        """The grasp to use, from the object's shape at its actual pose: (candidate, stand-off
+        configuration, straight approach path). Of the cheapest candidates with IK for the grasp
+        and the stand-off, straight approach and lift lines, the one that leaves the joints most
+        room (a container: its roll joints near the middle). NO_IK / NO_PATH when none works."""
+        w = self.world
+        obj = self.env.objects[name]
         pose = obj.pose()
-        cands = grasp_candidates(geom, pose, np.asarray(self.env.base_pose.p[:2]))
-        stand_off = float(self.param("approach_height"))  # m, stand-off before the final approach
-        lift_h = float(self.param("lift_height"))  # m, lift after closing
+        cands = grasp_candidates(obj.geometry, pose, np.asarray(self.env.base_pose.p[:2]))
         q0 = self.arm_q()
         chosen = None
         n_ik = 0
         pl = w.planner
         best = math.inf
-        n_ok = 0
         for i, cand in enumerate(cands[:36]):
             if chosen is not None and (cand.cost > best or i >= 12):
                 break
             pre = offset_pose(cand.tcp, -cand.approach * stand_off)
             q_grasp, why = self.timed_plan(pl.ik, cand.tcp, q0, touch=(name,), restarts=10,
-                                            prefer_room=obj.spec.contents is not None)
+                                           prefer_room=obj.spec.contents is not None)
             if q_grasp is None:
                 continue
             q_pre, why = self.timed_plan(pl.ik, pre, q_grasp, restarts=4)
@@ -224,7 +253,7 @@ class GraspJob(SimJob):
             if app is None:
                 continue
             lift, why = self.timed_plan(pl.cartesian_path, app[-1], tcp_line(cand.tcp, offset_pose(cand.tcp, [0, 0, lift_h])),
-                                         check_collision=False)
+                                        check_collision=False)
             if lift is None:
                 continue
             # Prefer grasps that leave the joints room to move (tilting, carrying).
@@ -240,23 +269,17 @@ class GraspJob(SimJob):
                 print("grasp candidate", cand.kind, np.round(cand.approach, 2), np.round(cand.tcp.p, 3),
                       "cost", round(cand.cost, 3), "room", round(room, 3), "score", round(score, 3),
                       "q", np.round(app[-1], 2))
-            n_ok += 1
             if score < best:
                 best = score
                 chosen = (cand, q_pre, app)
         if chosen is None:
             reason = FailureReason.NO_PATH if n_ik else FailureReason.NO_IK
             raise JobFailed(reason, f"grasp {name}: no reachable grasp pose (tried {min(len(cands), 24)})")
-        cand, q_pre, app = chosen
-        self.metrics["grasp_kind"] = cand.kind
-        path = self.plan_to(q_pre, what=f"to the grasp stand-off of {name}")
-        self.phase = "approach"
-        if abs(self.env.gripper_target - cand.opening / 2) > 1e-3:
-            yield from self.move_gripper(cand.opening, max_s=0.4)
-        for tp in self.timed_checked(path):
-            yield from self.follow(tp)
-        yield from self.follow(self.time_path(app))
-        self.phase = "close"
+        return chosen
+
+    def _close(self, name: str, cand: GraspCandidate, stand_off: float) -> Generator[None, None, None]:
+        """Close the fingers; both pads must touch the object, else open, back out along the
+        approach and fail GRASP_FAILED."""
         yield from self.move_gripper(0.0, max_s=0.5)
         left, right = self.env.finger_contacts(name)
         width = float(np.sum(self.env.qpos()[self.env.dof:]))
@@ -264,13 +287,16 @@ class GraspJob(SimJob):
         if not (left and right) or width < 0.002:
             yield from self.move_gripper(0.08, max_s=0.4)
             back = self.cartesian(self.arm_q(), tcp_line(cand.tcp, offset_pose(cand.tcp, -cand.approach * stand_off)),
-                                   ignore=(name,), check=False)
+                                  ignore=(name,), check=False)
             yield from self.follow(self.time_path(back))
             raise JobFailed(FailureReason.GRASP_FAILED,
-                        f"grasp {name}: fingers closed on nothing (left touch {left}, right touch {right})")
-        w.attach(name)
-        w.grasp_kind = cand.kind
-        self.phase = "lift"
+                            f"grasp {name}: fingers closed on nothing (left touch {left}, right touch {right})")
+
+    def _lift(self, name: str, lift_h: float) -> Generator[None, None, None]:
+        """Straight up by ``lift_h`` (the object must come up with the hand: else GRASP_LOST), then,
+        for an object picked up fallen over, turned upright in the hand. A failure lets go (a retry
+        starts with an empty hand)."""
+        w, obj, pl = self.world, self.env.objects[name], self.world.planner
         z0 = obj.pose().p[2]
         tcp = self.env.tcp_pose()
         try:
@@ -278,7 +304,7 @@ class GraspJob(SimJob):
             # fell onto) may touch it as it comes straight up.
             resting = tuple(c for c in pl.collisions(self.arm_q(), ignore=(name,)) if c.startswith("held:"))
             up = self.cartesian(self.arm_q(), tcp_line(tcp, offset_pose(tcp, [0, 0, lift_h])),
-                                 ignore=("held:table", name) + resting, what="(lift)")
+                                ignore=("held:table", name) + resting, what="(lift)")
             yield from self.follow(self.time_path(up))
             dz = obj.pose().p[2] - z0
             if dz < lift_h * 0.5:
@@ -295,8 +321,6 @@ class GraspJob(SimJob):
             w.detach()
             self.env.gripper_target = self.env.gripper_open
             raise
-        up = f", turned upright from {self.metrics['uprighted_from_deg']:.0f} deg" if "uprighted_from_deg" in self.metrics else ""
-        return JobResult.success(f"holding {name} ({cand.kind} grasp{up})")
 
     def _clear_hand(self, name: str) -> Generator[None, None, None]:
         """The open hand may still be at the object it just lost (a slip): first back it out
