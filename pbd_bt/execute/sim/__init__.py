@@ -19,7 +19,9 @@ Modules, in the order data flows:
   it dispatches each skill to its sim job.
 * :mod:`~pbd_bt.execute.sim.jobs` -- the sim jobs, one module per skill (grasp, place, pour), registered by
   name (``@register_sim_job``, entry-point group ``pbd_bt.sim_jobs``); the job base and motion primitives.
-* :mod:`~pbd_bt.execute.sim.runner` -- :func:`run_tree_in_sim`, :class:`ExecutionReport`, seeds sweeps.
+* :mod:`~pbd_bt.execute.sim.runner` -- :func:`run_tree_in_sim` (the one tick loop of
+  :mod:`pbd_bt.execute.run` on a SimWorld; :class:`ExecutionReport` is :class:`pbd_bt.execute.run.RunReport`),
+  seeds sweeps.
 * :mod:`~pbd_bt.execute.sim.video` / :mod:`~pbd_bt.execute.sim.vulkan` -- mp4 rendering (needs Vulkan).
 * :mod:`~pbd_bt.execute.sim.bench` -- real-time factor, planning times, TOPP-RA vs mplib timing.
 * :mod:`~pbd_bt.execute.sim.maniskill_env` -- the ManiSkill task ``PbdBt-Scene-v0`` (``gym.make`` a scene
@@ -34,7 +36,8 @@ from typing import Any
 _EXPORTS = {
     "SimWorld": "world", "SimClock": "world",
     "run_tree_in_sim": "runner", "run_tree_file": "runner", "evaluate_seeds": "runner",
-    "ExecutionReport": "runner", "wilson_interval": "runner",
+    "ExecutionReport": "runner", "RunReport": "runner", "wilson_interval": "runner",
+    "register_sim_job": "jobs", "sim_job_names": "jobs", "SimJob": "jobs",
     "load_scene": "scene_spec", "parse_scene": "scene_spec", "SceneSpec": "scene_spec",
     "Limits": "timing", "time_parametrize": "timing",
     "run_bench": "bench",
