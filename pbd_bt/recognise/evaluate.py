@@ -323,11 +323,9 @@ def ontology_category(onto: Any) -> Callable[[str, str], bool]:
 
     def generic_match(a: str, b: str) -> bool:
         # an object of unknown kind (a discovered object_N, HandledObject) can be any labelled
-        # object a hand handles: its category is open
-        try:
-            return a == "HandledObject" and bool(onto.g_m(b))
-        except Exception:  # an unknown class name: no match
-            return False
+        # object: the truth says what the hand did with it (a potted plant is passive in the
+        # ontology, yet a labelled pick of one is a pick); the mapping stays one-to-one
+        return a == "HandledObject" and b != "Table"
 
     def same(a: str, b: str) -> bool:
         return a == b or top(a) == top(b) or generic_match(a, b) or generic_match(b, a)
