@@ -155,7 +155,49 @@ def build(root: Path) -> list[Case]:
     _yaml_config_cases(c, good_demo)
     _argument_cases(c, good_demo, good_actions, good_scene)
     _output_cases(c, good_demo, good_actions, good_scene)
+    _special_input_cases(c, good_demo, good_actions, good_scene)
     return c.cases
+
+
+def _special_input_cases(c: _Corpus, good_demo: str, good_actions: str, good_scene: str) -> None:
+    """Inputs that are FIFOs or devices: refused at once (a FIFO read would block for ever, a
+    device never ends)."""
+    d = c.path("special")
+    d.mkdir(parents=True, exist_ok=True)
+
+    def fifo(name: str) -> str:
+        p = d / name
+        os.mkfifo(p)
+        return str(p)
+
+    out = str(d / "never.out")
+    kit = _kit_take(c, "special/kit", {f"frame_{k}.json": _kit_records(k) for k in range(6)})
+    os.mkfifo(Path(kit) / "3d_objects" / "frame_6.json")
+    op = _openpose(c, "special/op", {f"v_{k:012d}_keypoints.json": _pose(k) for k in range(4)})
+    os.mkfifo(Path(op) / "v_000000000004_keypoints.json")
+    cases = {
+        "demo-dev-zero": ["import", "/dev/zero", "--format", "demo", "-o", out],
+        "demo-dev-urandom": ["recognise", "/dev/urandom", "--format", "demo", "-o", out],
+        "kit-frame-fifo": ["import", kit, "-o", out],
+        "openpose-file-fifo": ["import", op, "--fps", "30", "-o", out],
+        "detections-fifo": ["import", op, "--fps", "30", "--detections", fifo("det.json"), "-o", out],
+        "classes-fifo": ["import", op, "--fps", "30", "--detections", c.write("special/d.json", "[]"),
+                         "--classes", fifo("classes.txt"), "-o", out],
+        "truth-fifo": ["evaluate", good_actions, "--truth", fifo("truth.json"), "--json", out],
+        "actions-fifo": ["compile", fifo("a.actions.json"), "-o", out],
+        "scene-fifo-run": ["run", TREE, "--scene", fifo("scene_run.yaml"), "-o", out],
+        "scene-fifo-compile": ["compile", good_actions, "--scene", fifo("scene_compile.yaml"), "-o", out],
+        "scene-dev-zero": ["evaluate-sim", TREE, "--scene", "/dev/zero", "-o", out],
+        "action-defs-fifo": ["recognise", good_demo, "--actions", fifo("defs.yaml"), "-o", out],
+        "params-fifo": ["recognise", good_demo, "--params", fifo("params.yaml"), "-o", out],
+        "grammar-fifo": ["recognise", good_demo, "--grammar", fifo("g.grammar"), "-o", out],
+        "tree-fifo-validate": ["validate", fifo("tree.yaml")],
+        "tree-xml-fifo-run": ["run", fifo("tree.xml"), "--mock", "-o", out],
+        "tree-dev-zero-show": ["show", "/dev/zero"],
+        "script-fifo": ["render-demo", "plant_watering", "--script", fifo("script.yaml"), "-o", out + ".mp4"],
+    }
+    for cid, argv in cases.items():
+        c.add(f"special-{cid}", argv, "hang", absent=[out, out + ".mp4"])
 
 
 # --------------------------------------------------------------------------------------------

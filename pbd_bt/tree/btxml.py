@@ -804,8 +804,13 @@ def load_xml(path: str | Path, *, registry: Any = None) -> TreeSpec:
     """Load a BT.CPP v4 XML tree file."""
     p = Path(path)
     try:
-        if p.stat().st_size > MAX_XML_BYTES:
+        st = p.stat()
+        if st.st_size > MAX_XML_BYTES:
             raise InputError(f"file too large (limit {MAX_XML_BYTES} bytes)", path=str(p))
+        import stat as _stat
+        if not _stat.S_ISREG(st.st_mode):  # a FIFO would block, a device never ends
+            raise InputError("not a regular file (a device, FIFO or socket, or a folder)", path=str(p),
+                             expected="a BT.CPP v4 XML file")
         data = p.read_bytes()
     except FileNotFoundError:
         raise InputError("no such file", path=str(p)) from None

@@ -175,6 +175,14 @@ def load_scene_objects(path: str | Path) -> dict[str, str]:
     """
     p = Path(path)
     where = str(p)
+    from pbd_bt.reading import YAML_CONFIG, read_bytes
+    try:  # a regular file (a FIFO would block), bounded size
+        read_bytes(p, what="object list", limits=YAML_CONFIG)
+    except InputError as e:
+        if not p.exists():
+            raise GroundingError("object list not found", path=where, expected=_EXPECTED_FILE) from None
+        if not p.is_dir():
+            raise GroundingError(e.bare_message, path=where, expected=_EXPECTED_FILE) from None
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

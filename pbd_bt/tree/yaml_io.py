@@ -489,9 +489,14 @@ def read_tree_text(path: str | Path) -> str:
     """A tree file's text (UTF-8, optional BOM); InputError if it cannot be read."""
     p = Path(path)
     try:
-        size = p.stat().st_size
+        st = p.stat()
+        size = st.st_size
         if size > MAX_FILE_BYTES:
             raise InputError(f"file too large ({size} bytes; limit {MAX_FILE_BYTES})", path=str(p))
+        import stat as _stat
+        if not _stat.S_ISREG(st.st_mode) and not _stat.S_ISDIR(st.st_mode):  # a FIFO would block
+            raise InputError("not a regular file (a device, FIFO or socket)", path=str(p),
+                             expected="a tree file")
         data = p.read_bytes()
     except FileNotFoundError:
         raise InputError("no such file", path=str(p)) from None

@@ -397,11 +397,13 @@ def load_scene(path: str | Path, *, known_classes: Iterable[str] | None = None,
     them from :class:`pbd_bt.knowledge.ontology.Ontology` (``check_classes=False`` skips the check).
     Raises :class:`ValidationError` (file and line) on any problem.
     """
+    from pbd_bt.errors import InputError
+    from pbd_bt.reading import YAML_CONFIG, read_text
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ValidationError(f"cannot read scene file ({e.strerror})", path=str(p)) from None
+    try:  # the reading layer: a regular file, size, UTF-8 without control characters
+        text = read_text(p, what="scene file", limits=YAML_CONFIG)
+    except InputError as e:
+        raise ValidationError(e.bare_message, path=str(p), line=e.line, expected=e.expected) from None
     classes = None
     if check_classes:
         classes = list(known_classes) if known_classes is not None else _default_classes()
