@@ -136,7 +136,8 @@ class RunReport:
         return "\n".join(lines)
 
     def _sim_summary(self) -> str:
-        lines = [f"{self.tree} in {Path(str(self.scene)).name} (seed {self.seed}): {self.status.upper()} — "
+        on = f" on {self.robot}" if self.robot else ""
+        lines = [f"{self.tree} in {Path(str(self.scene)).name}{on} (seed {self.seed}): {self.status.upper()} — "
                  f"sim {self.sim_time_s:.2f} s, wall {self.wall_time_s:.2f} s "
                  f"(real-time factor {self.real_time_factor:.1f}x), "
                  f"{self.particles_transferred} particles transferred"]
