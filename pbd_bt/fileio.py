@@ -76,9 +76,11 @@ def install_signal_cleanup() -> None:
             pass
 
 
-def check_output_path(path: str | os.PathLike, *, what: str = "output") -> Path:
+def check_output_path(path: str | os.PathLike, *, what: str = "output", probe: bool = True) -> Path:
     """Refuse an output target that is not (or cannot become) a regular file: a symlink, device,
-    FIFO, socket or folder; a parent that is a file; a folder we may not write. Returns the path."""
+    FIFO, socket or folder; a parent that is a file; a folder we may not write (``probe``: tried
+    by creating and deleting a hidden file in the nearest existing folder, which also catches
+    read-only mounts and /proc-like file systems, as root too). Returns the path."""
     target = Path(path)
     if str(path) == "":
         raise InputError(f"{what} path is empty")
@@ -105,8 +107,16 @@ def check_output_path(path: str | os.PathLike, *, what: str = "output") -> Path:
         if anc.exists() or anc.is_symlink():
             if not anc.is_dir():
                 raise InputError(f"{what} folder {anc} is not a folder", path=str(target))
-            if anc == parent and not os.access(anc, os.W_OK | os.X_OK):
+            if not os.access(anc, os.W_OK | os.X_OK):
                 raise InputError(f"{what} folder {anc} is not writable", path=str(target))
+            if probe:
+                try:
+                    fd, tmp = tempfile.mkstemp(prefix=".pbd_bt_probe.", dir=str(anc))
+                    os.close(fd)
+                    os.unlink(tmp)
+                except OSError as exc:
+                    raise InputError(f"{what} folder {anc} is not writable ({exc.strerror or exc})",
+                                     path=str(target)) from None
             break
     return target
 
@@ -133,7 +143,7 @@ def _drop_temp(tmp: str) -> None:
 
 
 def _commit(tmp: str, target: Path) -> None:
-    check_output_path(target)  # again: it may have changed while we wrote
+    check_output_path(target, probe=False)  # again: it may have changed while we wrote
     # mkstemp makes the file private (0600); give it the usual mode for new files
     umask = os.umask(0)
     os.umask(umask)
@@ -218,7 +228,7 @@ class Outputs:
         try:
             if exc_type is None:
                 for _, target in self._items:  # all targets still fine before the first rename
-                    check_output_path(target)
+                    check_output_path(target, probe=False)
                 for tmp, target in self._items:
                     _commit(tmp, target)
         finally:
