@@ -34,7 +34,7 @@ HERE = Path(__file__).resolve().parent
 #: Address-space limit of the subprocess (bytes): the interpreter with numpy, scipy, yaml,
 #: jsonschema, matplotlib, owlready2 and py_trees loaded needs about 1.5 GiB of address space.
 AS_LIMIT = 3 * 1024 ** 3
-CASE_LIMIT_S = 20.0
+CASE_LIMIT_S = 10.0  # the slowest case takes about 3 s (plot renders the timeline first)
 TOTAL_TIMEOUT_S = 240
 
 _ROOT = Path(tempfile.mkdtemp(prefix="pbd_bt_hostile_"))
@@ -100,4 +100,4 @@ def test_no_temporary_files_left(results):
 def test_memory_stayed_bounded(results):
     """The address-space limit held and peak memory stayed far below it (no case blew up)."""
     peak = max(r["maxrss_mb"] for r in results.values())
-    assert peak < AS_LIMIT / 1024 ** 2 * 0.8, peak
+    assert peak < 1024, peak  # MB, for all cases together (about 200-300 MB measured)
