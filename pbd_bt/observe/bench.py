@@ -1,4 +1,6 @@
-"""``pbd-bt bench observe``: frames/s per perception backend at 640x480, and the whole pipeline.
+"""``pbd-bt bench observe``: frames/s per perception backend at 640x480, and the whole pipeline
+with object discovery (``pipeline_discovery_fps``, the default observation: motion, localizer
+proposals when the model is there, detector boxes) and without it (``pipeline_no_discovery_fps``).
 
 Uses a real clip from the development data when it is there (a person at a table: the hand model
 does its real work); without it, a synthetic 640x480 clip (the hand model's timing is then for
@@ -39,6 +41,16 @@ def _model() -> str | None:
     return str(p) if p and Path(p).exists() else None
 
 
+def _localizer() -> str | None:
+    root = Path(os.environ.get("PBD_BT_SHARED", Path(__file__).resolve().parents[3] / "shared"))
+    m = root / "models" / "mobile_object_localizer_v1_192.onnx"
+    if m.exists():
+        return str(m)
+    from pbd_bt.observe.backends.models import cached_path
+    p = cached_path("object_localizer")
+    return str(p) if p.is_file() else None
+
+
 def bench_observe(quick: bool = False) -> dict[str, Any]:
     from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands, MediaPipePose
     from pbd_bt.observe.backends.onnx_detector import OnnxDetector
@@ -68,8 +80,18 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
         out[name] = fps_of(lambda: [f(x) for x in frames])
         if hasattr(b, "close"):
             b.close()
+    loc = _localizer()
+    if loc:
+        from pbd_bt.observe.backends.localizer import ObjectLocalizer
+        lz = ObjectLocalizer(loc)
+        H, W = frames[0].shape[:2]
+        crop = np.array([W / 2 - 120, H / 2 - 120, W / 2 + 120, H / 2 + 120])
+        lz.propose(frames[0], crop)
+        out["localizer_crop_fps"] = fps_of(lambda: [lz.propose(x, crop) for x in frames])
+        lz.close()
     if model:
         import tempfile
+        from dataclasses import replace
 
         import cv2
 
@@ -78,7 +100,17 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
         with tempfile.TemporaryDirectory() as d:
             for i, f in enumerate(frames):
                 cv2.imwrite(f"{d}/{i:05d}.png", f)
-            demo = observe_video(d, PerceptionConfig(detector=model), progress=False, fps=30.0)
-            out["pipeline_default_fps"] = round(float(demo.meta.get("processing_fps", 0.0)), 1)
+            off = PerceptionConfig(detector=model, discover=False)
+            on = PerceptionConfig(detector=model)
+            if loc:
+                on = replace(on, discovery=replace(on.discovery, localizer=loc))
+            for key, cfg in (("pipeline_no_discovery_fps", off), ("pipeline_discovery_fps", on)):
+                runs = []
+                for _ in range(reps):
+                    demo = observe_video(d, cfg, progress=False, fps=30.0)
+                    runs.append(float(demo.meta.get("processing_fps", 0.0)))
+                out[key] = round(statistics.median(runs), 1)
+            out["discovery_sources"] = list(demo.meta["discovery"]["sources"])
+            out["discovered_objects"] = sorted(demo.meta["discovery"]["objects"])
     out["cores"] = os.cpu_count()
     return out

@@ -464,14 +464,16 @@ class ObjectDiscovery:
             # a box around the whole hand is the hand with what surrounds it, not a held object
             if _inter(b, r.box) / max(ha, 1e-9) > cfg.max_hand_inside:
                 continue
-            if 1.0 - _inter(b, r.box) / max(a, 1e-9) < cfg.min_outside:
+            # a detector's box is an object's even where the hand covers much of it (a small can
+            # held from above); class-agnostic boxes must show the object beside the hand
+            if src != "detector" and 1.0 - _inter(b, r.box) / max(a, 1e-9) < cfg.min_outside:
                 continue
             bw = np.clip((b * self.scale).astype(int), 0, [self.wsize[0], self.wsize[1]] * 2)
             patch = arm[bw[1]:bw[3], bw[0]:bw[2]]
             if patch.size and (patch > 0).mean() > cfg.max_arm_cover:
                 continue
             patch = hand[bw[1]:bw[3], bw[0]:bw[2]]
-            if patch.size and (patch > 0).mean() > cfg.max_hand_cover:
+            if src != "detector" and patch.size and (patch > 0).mean() > cfg.max_hand_cover:
                 continue
             kept.append((src, np.asarray(b, float), s, k))
         # at most proposals_per_hand proposals per hand (the localizer boxes many fragments)
@@ -498,7 +500,13 @@ class ObjectDiscovery:
             self._remember_appearance(row, small, [b * self.scale for _, b, _ in kept], hand)
         else:
             dets = Detections.empty()
-        self.tracker.update(row, dets, raw=False, hands=hb)
+        # the tracker sees only rows where some source looked (proposals run every few frames,
+        # the detector every other one): an empty row of a source that did not run is no miss
+        looked = ("motion" in cfg.sources or
+                  ("proposals" in cfg.sources and self.localizer is not None and row % cfg.propose_every == 0) or
+                  ("detector" in cfg.sources and detections is not None))
+        if looked:
+            self.tracker.update(row, dets, raw=False, hands=hb)
         self.timing["track"] += time.perf_counter() - t0
 
     def _store(self, row: int, small: np.ndarray, avoid: np.ndarray) -> None:
@@ -813,12 +821,16 @@ class ObjectDiscovery:
         for k, (ref, order) in enumerate(((first, range(first - 1, -1, -1)), (last, range(last + 1, self.rows)))):
             F = box[ref]
             fill = []
+            prev = ref  # compared frame to frame: the track's first box may already be moving
             for r in order:
                 if np.isfinite(box[r]).all():
                     break
-                ch, vis = self._changed(F, ref, r, offset[r] - offset[ref])
-                if vis >= cfg.min_footprint_visible and ch > cfg.max_rest_change:
-                    break
+                Fp = F + np.tile(offset[prev] - offset[ref], 2)
+                ch, vis = self._changed(Fp, prev, r, offset[r] - offset[prev])
+                if vis >= cfg.min_footprint_visible:
+                    if ch > cfg.max_rest_change:
+                        break
+                    prev = r
                 fill.append(r)
             # rows hidden (by the hand) at the far end of the run are not known to hold it
             while fill:

@@ -335,8 +335,12 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     objects = tracker.tracks(n, frames)
     carried = {k: v for k, v in tracker.carried_frames.items() if v and k in objects}
     if disc is not None:
+        t0 = time.perf_counter()
         objects, meta["discovery"] = disc.finish(frames, objects, raw_named)
         meta["discovery"]["localizer"] = getattr(disc.localizer, "name", None)
+        # the processing rate counts discovery's work after the last frame too
+        timing["discovery"] += time.perf_counter() - t0
+        wall += time.perf_counter() - t0
     table = table_from_objects(objects, n_first=max(1, int(round(fps))))
     meta.update({
         "backends": {"hands": getattr(hb, "name", None), "pose": getattr(pose, "name", None) if pose else None,

@@ -1,0 +1,204 @@
+"""Class-agnostic discovery of handled objects (pbd_bt.observe.discovery) on real frames of the
+development clips in ../shared/data/real_videos, each evidence source on its own.
+
+The object boxes below were labelled by hand on single frames (the clips' JSON labels carry no
+boxes): ``(frame, [x0, y0, x1, y1] px)`` in the clip's own resolution. Hands come from the real
+hand model and boxes from the real detector (YOLOX-Nano) and localizer, run once per clip.
+"""
+
+from __future__ import annotations
+
+import io
+import contextlib
+
+import numpy as np
+import pytest
+
+from conftest import SHARED, require_shared
+
+CLIPS = SHARED / "data" / "real_videos"
+YOLOX = SHARED / "models" / "yolox_nano_coco_416.onnx"
+LOCALIZER = SHARED / "models" / "mobile_object_localizer_v1_192.onnx"
+
+#: clip -> labelled object boxes, by hand: the object resting before the pick and carried after
+LABELS = {
+    # the wood block on the table, then lifted by the right hand
+    "dexycb_seq1": {"rest": (20, [277, 362, 403, 442]), "carried": (55, [232, 218, 390, 330])},
+    # the can on the table, then carried over the table towards the tray
+    "gpt4v_sample": {"rest": (40, [197, 392, 283, 480]), "carried": (100, [493, 190, 600, 288])},
+    # the baseball cap lifted off the table by its brim (1920x1080; the first 70 frames are read)
+    "c2dex_cap_3": {"rest": (25, [516, 586, 956, 890]), "carried": (55, [932, 60, 1330, 464])},
+}
+#: frames read per clip (the tests need no more)
+READ = {"c2dex_cap_3": 70}
+
+
+@pytest.fixture(scope="module")
+def perceived():
+    """clip -> (frames, hand candidates per frame, detections per even frame), computed on first use."""
+    cache: dict = {}
+
+    def get(name: str):
+        if name not in cache:
+            video = require_shared(CLIPS / f"{name}.mp4")
+            require_shared(YOLOX)
+            from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
+            from pbd_bt.observe.backends.onnx_detector import OnnxDetector
+            from pbd_bt.observe.video import open_frames
+            hands = MediaPipeHands()
+            det = OnnxDetector(YOLOX, conf=0.1)
+            frames, cands, dets = [], [], {}
+            with contextlib.redirect_stderr(io.StringIO()):
+                for i, f in enumerate(open_frames(video)):
+                    if i >= READ.get(name, 10 ** 6):
+                        break
+                    frames.append(f)
+                    cands.append(hands.process(f))
+                    if i % 2 == 0:
+                        dets[i] = det.detect(f)
+            hands.close()
+            cache[name] = (frames, cands, dets)
+        return cache[name]
+    return get
+
+
+def discover(perceived, name: str, sources: tuple[str, ...], rows: range | None = None, **cfg):
+    """Discovered objects alone (no detector tracks to merge into) and the meta record."""
+    from pbd_bt.observe.discovery import DiscoveryConfig, ObjectDiscovery
+    frames, cands, dets = perceived(name)
+    if "proposals" in sources:
+        require_shared(LOCALIZER)
+    rows = rows or range(len(frames))
+    H, W = frames[0].shape[:2]
+    d = ObjectDiscovery(DiscoveryConfig(sources=sources, localizer=str(LOCALIZER), **cfg), (W, H))
+    raw = {}
+    for k, r in enumerate(rows):
+        dd = dets.get(r)
+        d.update(k, frames[r], cands[r], dd)
+        if dd is not None:
+            raw[k] = dd
+    objs, meta = d.finish(np.arange(len(rows)), {}, raw)
+    return objs, meta
+
+
+def overlaps(b, label) -> bool:
+    """The discovered box lies on the labelled object: most of it (>= 60 %) inside the label's box,
+    and the two boxes alike (IoU >= 0.2; a held object's box may miss the part the hand hides)."""
+    from pbd_bt.observe.tracker import iou_matrix
+    b, label = np.asarray(b, float), np.asarray(label, float)
+    ix = max(0.0, min(b[2], label[2]) - max(b[0], label[0])) * max(0.0, min(b[3], label[3]) - max(b[1], label[1]))
+    area = max((b[2] - b[0]) * (b[3] - b[1]), 1e-9)
+    return ix / area >= 0.6 and float(iou_matrix([b], [label])[0, 0]) >= 0.2
+
+
+def on_object(objs, frame: int, label) -> list:
+    return [k for k, o in objs.items() if np.isfinite(o.box[frame]).all() and overlaps(o.box[frame], label)]
+
+
+@pytest.mark.parametrize("source, clip", [("motion", "dexycb_seq1"), ("proposals", "c2dex_cap_3"),
+                                          ("detector", "gpt4v_sample")])
+def test_each_source_alone_finds_the_handled_object(perceived, source, clip):
+    objs, meta = discover(perceived, clip, (source,))
+    assert objs, meta["rejected_tracks"]
+    for when in ("rest", "carried"):
+        f, box = LABELS[clip][when]
+        assert on_object(objs, f, box), (when, {k: o.box[f] for k, o in objs.items()})
+    # every candidate of the discovered object came from the one source switched on
+    for rec in meta["objects"].values():
+        assert set(k for k, v in rec["sources"].items() if v) == {source}
+
+
+def test_motion_gives_the_rest_footprint_before_the_pick(perceived):
+    # the block starts moving only when lifted; its footprint before that (change where it stood)
+    # extends the track back over its rest on the table
+    objs, meta = discover(perceived, "dexycb_seq1", ("motion",))
+    f, box = LABELS["dexycb_seq1"]["rest"]
+    ok = on_object(objs, f, box)
+    assert ok, {k: (o.box[f], meta["objects"][k]) for k, o in objs.items()}
+    rec = meta["objects"][ok[0]]
+    assert rec["footprint_change"]["pick"] >= 0.3 and rec["rest_filled_rows"][0] > 0
+    assert rec["rest_before"] is not None and overlaps(rec["rest_before"], box)
+
+
+def test_detector_names_the_discovered_object(perceived):
+    objs, _ = discover(perceived, "gpt4v_sample", ("detector",))
+    f, box = LABELS["gpt4v_sample"]["carried"]
+    hit = [objs[k] for k in on_object(objs, f, box)]
+    # YOLOX-Nano sees the can as a cup (or a bottle) at scores >= 0.3 on several frames
+    assert hit and hit[0].label in ("cup", "bottle") and hit[0].instance.startswith(hit[0].label)
+
+
+def test_unnamed_objects_are_object_n(perceived):
+    objs, _ = discover(perceived, "dexycb_seq1", ("motion",))
+    assert objs and all(o.label == "object" and o.instance.startswith("object_") for o in objs.values())
+
+
+def test_reaching_arm_and_body_start_no_track(perceived):
+    # dexycb_seq1 frames 0-27: the right arm reaches across the body to the block, nothing is
+    # picked yet: the arm, sleeve, body and shadows must not become objects
+    objs, meta = discover(perceived, "dexycb_seq1", ("motion", "proposals", "detector"), rows=range(0, 28))
+    assert objs == {}, meta["objects"]
+
+
+def test_moving_camera_starts_no_track(perceived):
+    # a real frame panned 3 px a frame (a hand-held camera) with the hand moving along with the
+    # scene: motion relative to the scene is zero, no object may be discovered
+    from pbd_bt.observe.tracker import HandCandidate
+    from pbd_bt.observe.discovery import DiscoveryConfig, ObjectDiscovery
+    frames, cands, _ = perceived("gpt4v_sample")
+    base = frames[100]
+    hand = max(cands[100], key=lambda c: c.score)
+    H, W = base.shape[:2]
+    d = ObjectDiscovery(DiscoveryConfig(sources=("motion",)), (W - 120, H))
+    for k in range(30):
+        dx = 3 * k
+        shift = np.array([dx, 0.0])
+        c = HandCandidate(hand.position - shift, hand.right, hand.score, hand.box - np.tile(shift, 2),
+                          landmarks=hand.landmarks - shift)
+        d.update(k, np.ascontiguousarray(base[:, dx:dx + W - 120]), [c], None)
+    objs, meta = d.finish(np.arange(30), {}, {})
+    assert objs == {}, meta
+    assert meta["camera_unfitted_frames"] <= 3
+
+
+class _InsideTheHand:
+    """A stand-in localizer whose only proposal is the inner 60 % of the hand's own box."""
+
+    name = "inside-the-hand"
+
+    def __init__(self):
+        self.box = None
+
+    def propose(self, frame, crop):
+        return self.box[None], np.array([0.9])
+
+
+def test_object_seen_only_inside_the_hand_starts_no_track(perceived):
+    # the hand carries the can (gpt4v frames 90-130); a box lying inside the hand's own box, moving
+    # with it, is never seen apart from the hand: no candidate from class-agnostic proposals, and
+    # no object from detector boxes there (its footprint is the hand's: nothing visible changes)
+    from pbd_bt.observe.discovery import DiscoveryConfig, ObjectDiscovery
+    from pbd_bt.observe.tracker import Detections
+    frames, cands, _ = perceived("gpt4v_sample")
+    H, W = frames[0].shape[:2]
+    loc = _InsideTheHand()
+    dp = ObjectDiscovery(DiscoveryConfig(sources=("proposals",), propose_every=1), (W, H), localizer=loc)
+    dd = ObjectDiscovery(DiscoveryConfig(sources=("detector",)), (W, H))
+    rows = [r for r in range(90, 131) if cands[r]]
+    for k, r in enumerate(rows):
+        hand = max(cands[r], key=lambda c: c.score)
+        b = hand.box
+        loc.box = np.array([b[0] + 0.2 * (b[2] - b[0]), b[1] + 0.2 * (b[3] - b[1]),
+                            b[2] - 0.2 * (b[2] - b[0]), b[3] - 0.2 * (b[3] - b[1])])
+        dp.update(k, frames[r], [hand], None)
+        dd.update(k, frames[r], [hand], Detections(loc.box[None], np.array([0.9]), ("cup",)))
+    assert len(rows) > 20 and dp.counts["proposals"] == 0
+    assert dd.counts["detector"] > 0
+    objs, meta = dd.finish(np.arange(len(rows)), {}, {})
+    assert objs == {}, meta["objects"]
+
+
+def test_unknown_source_is_refused():
+    from pbd_bt.observe.discovery import DiscoveryConfig
+    with pytest.raises(ValueError, match="unknown discovery source"):
+        DiscoveryConfig(sources=("motion", "magic"))
