@@ -118,6 +118,38 @@ class PlaceJob(SimJob):
 
     def run(self):
         w = self.world
+        name = self._held_object()
+        self.phase = "plan"
+        xy, z_surface = self._spot(name)
+        above = float(self.param("approach_height"))  # m above the spot before lowering
+        w.sync_planner()
+        sup_ign = ("held:table",) + ((f"held:{self.params.get('target')}",)
+                                     if self.params.get("location") == "on" else ())
+        tcp_goal, segs, down_planned = self._plan(name, xy, z_surface, above, sup_ign)
+        self.metrics.setdefault("planner", []).append("carry" if len(segs) == 1 else "carry-via")
+        self.phase = "transfer"
+        for seg in segs:
+            yield from self.follow(self.time_path(seg))
+        self.phase = "lower"
+        q_now = self.arm_q()
+        if np.max(np.abs(q_now - down_planned[0])) < 0.05:
+            down = np.vstack([q_now, down_planned[1:]])
+        else:
+            down = self.cartesian(q_now, tcp_line(self.env.tcp_pose(), tcp_goal), ignore=sup_ign, what="(lower)")
+        yield from self.follow(self.time_path(down))
+        self.phase = "release"
+        w.detach()
+        yield from self.move_gripper(0.08, max_s=0.5)
+        self.phase = "retreat"
+        for path in self._retreat_paths(name, w.grasp_kind):
+            yield from self.follow(self.time_path(path))
+        yield from self.wait(0.2)
+        return self._outcome(name, xy, z_surface)
+
+    # -- steps ------------------------------------------------------------------------------------
+    def _held_object(self) -> str:
+        """The object to place: the ``object`` port (or what is held); the hand must hold it."""
+        w = self.world
         name = self.params.get("object") or w.held
         if name is None:
             raise JobFailed(FailureReason.PRECONDITION, "place: the gripper holds nothing")
@@ -126,26 +158,31 @@ class PlaceJob(SimJob):
             raise JobFailed(FailureReason.OBJECT_MISSING, f"place: no object {name!r} in the scene")
         if w.held != name:
             raise JobFailed(FailureReason.PRECONDITION, f"place {name}: not holding it (holding {w.held})")
-        self.phase = "plan"
-        xy, z_surface = self._spot(name)
-        above = float(self.param("approach_height"))  # m above the spot before lowering
-        w.sync_planner()
-        obj = self.env.objects[name]
-        g_in_tcp = w.grasp_in_tcp
-        assert g_in_tcp is not None
-        cur = obj.pose()
-        # Upright, 3 mm above the surface. Yaw: the original one when putting it back, else the
-        # current one; then turned variants (the wrist may not reach every yaw).
-        yaw_now = yaw_of(cur.q)
+        return name
+
+    def _yaws(self, name: str) -> list[float]:
+        """Yaws to put the object down with (rad): the original one when putting it back, else the
+        current one; then turned variants (the wrist may not reach every yaw)."""
+        w = self.world
+        yaw_now = yaw_of(self.env.objects[name].pose().q)
         yaws = []
         if self.params.get("location", "original") == "original":
             yaws.append(yaw_of(w.origins[name].q))
         yaws.append(yaw_now)
         for d in (math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2, 3 * math.pi / 4, -3 * math.pi / 4, math.pi):
             yaws.append(yaw_now + d)
+        return yaws
+
+    def _plan(self, name: str, xy: np.ndarray, z_surface: float, above: float, sup_ign: tuple[str, ...]
+              ) -> tuple[Pose, list[np.ndarray], np.ndarray]:
+        """(TCP goal, upright carrying segments to ``above`` m over the spot, the straight line
+        down): the object upright, 3 mm above the surface, for the first yaw that works (a quick
+        pass over every yaw, then a thorough one over the first three). NO_IK / NO_PATH."""
+        w = self.world
+        g_in_tcp = w.grasp_in_tcp
+        assert g_in_tcp is not None
+        yaws = self._yaws(name)
         pl = w.planner
-        sup_ign = ("held:table",) + ((f"held:{self.params.get('target')}",)
-                                     if self.params.get("location") == "on" else ())
         found = None
         why = "unreachable"
         n_ik = 0
@@ -167,7 +204,7 @@ class PlaceJob(SimJob):
                 why = "no upright carrying path"
                 continue
             down, why = self.timed_plan(pl.cartesian_path, segs[-1][-1], tcp_line(tcp_pre, tcp_goal),
-                                         ignore=sup_ign)
+                                        ignore=sup_ign)
             if down is None:
                 why = f"cannot lower ({why})"
                 continue
@@ -175,33 +212,18 @@ class PlaceJob(SimJob):
             break
         if found is None:
             raise JobFailed(FailureReason.NO_PATH if n_ik else FailureReason.NO_IK,
-                        f"place {name}: no reachable place pose at [{xy[0]:.3f}, {xy[1]:.3f}] ({why})")
-        tcp_goal, segs, down_planned = found
-        self.metrics.setdefault("planner", []).append("carry" if len(segs) == 1 else "carry-via")
-        self.phase = "transfer"
-        for seg in segs:
-            yield from self.follow(self.time_path(seg))
-        self.phase = "lower"
-        q_now = self.arm_q()
-        if np.max(np.abs(q_now - down_planned[0])) < 0.05:
-            down = np.vstack([q_now, down_planned[1:]])
-        else:
-            down = self.cartesian(q_now, tcp_line(self.env.tcp_pose(), tcp_goal), ignore=sup_ign, what="(lower)")
-        yield from self.follow(self.time_path(down))
-        self.phase = "release"
-        w.detach()
-        yield from self.move_gripper(0.08, max_s=0.5)
-        self.phase = "retreat"
-        for path in self._retreat_paths(name, w.grasp_kind):
-            yield from self.follow(self.time_path(path))
-        yield from self.wait(0.2)
-        p = obj.pose()
+                            f"place {name}: no reachable place pose at [{xy[0]:.3f}, {xy[1]:.3f}] ({why})")
+        return found
+
+    def _outcome(self, name: str, xy: np.ndarray, z_surface: float) -> JobResult:
+        """PLACE_FAILED unless the object rests upright (< 10 deg) within 3 cm of the spot."""
+        p = self.env.objects[name].pose()
         err = float(np.linalg.norm(np.asarray(p.p[:2]) - xy))
         tilt = math.degrees(tilt_of(p.q))
         self.metrics["place_error_m"] = round(err, 5)
         self.metrics["place_tilt_deg"] = round(tilt, 3)
         if err > 0.03 or tilt > 10.0 or p.p[2] > z_surface + 0.02:
             raise JobFailed(FailureReason.PLACE_FAILED, f"place {name}: object is {err * 100:.1f} cm off the spot, "
-                                                    f"tilted {tilt:.0f} deg")
+                                                        f"tilted {tilt:.0f} deg")
         return JobResult.success(f"placed {name} at [{xy[0]:.3f}, {xy[1]:.3f}]")
 
