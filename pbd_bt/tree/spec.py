@@ -71,7 +71,7 @@ Semantics: sequences and selectors have memory (a RUNNING child is resumed, as B
 succeeded (finished children are not re-ticked), ``success_on_one`` when one has; both fail as
 soon as one child fails. ``retry`` re-runs a failing child until it has failed ``num_failures``
 times. ``timeout`` fails (and cancels the child) once ``seconds`` have passed on the tree's clock
-(:class:`TickClock` in mock runs). ``{key}`` strings are blackboard references resolved when a
+(:class:`~pbd_bt.tree.decorators.TickClock` in mock runs). ``{key}`` strings are blackboard references resolved when a
 skill starts; an *output* port given ``{key}`` writes the skill's result there when it succeeds.
 Every input ``{key}`` must be set by ``blackboard:`` or by an output of an earlier leaf (in
 tick order). A subtree shares the blackboard of its caller (BT.CPP ``_autoremap="true"``);
@@ -83,12 +83,13 @@ tick order). A subtree shares the blackboard of its caller (BT.CPP ``_autoremap=
 ``substitutions`` (list of ``{port, original, chosen, reason}`` -- a grounded object that replaced
 the demonstrated one), ``note`` (str).
 
-Validation (:func:`validate_tree`) reports every problem it finds with file and line: malformed
+Validation (:func:`pbd_bt.tree.validate.validate_tree`; reading: :mod:`pbd_bt.tree.yaml_io`) reports every problem it finds with file and line: malformed
 YAML, a missing or different ``format``, unknown keys, any YAML tag (``!!python/...``, ``!foo``),
 anchors and aliases (nothing is ever constructed from a tag), unknown skills, unknown, missing or
-mistyped ports, bad decorator parameters, duplicate names, missing subtrees and subtree cycles.
+mistyped ports, bad decorator parameters, duplicate names, missing subtrees, subtree cycles and
+input ``{key}`` s that nothing sets before they are read.
 
-Round trip: ``loads_tree(dumps_tree(spec)) == spec``, and ``dumps_tree(loads_tree(text)) == text``
+Round trip (:mod:`pbd_bt.tree.yaml_io`): ``loads_tree(dumps_tree(spec)) == spec``, and ``dumps_tree(loads_tree(text)) == text``
 for any text the dumper wrote. The dumper's style is canonical: header comments, top-level keys
 in the order above, node keys in the order of the table (``name`` first, children last), params
 in the skill's port order, short lists in flow style. Hand-written comments are not kept.
