@@ -41,7 +41,11 @@ OUTPUT_ARGS = {"run": ("output", "video"), "compile": ("output", "xml"), "show":
 def _check_outputs(args: argparse.Namespace) -> None:
     """Before any work: every output target must be (or become) a regular file in a writable
     folder — a device, FIFO, symlink or folder is refused (:func:`pbd_bt.fileio.check_output_path`)."""
-    from pbd_bt.fileio import check_output_path
+    from pbd_bt.fileio import check_output_dir, check_output_path
+    for dest in ("out", "report_dir"):  # output folders
+        value = getattr(args, dest, None)
+        if isinstance(value, str):
+            check_output_dir(value, what=f"--{dest.replace('_', '-')}")
     for dest in OUTPUT_ARGS.get(args.command, ("output",)):
         value = getattr(args, dest, None)
         if isinstance(value, str) and value != "-":

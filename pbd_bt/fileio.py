@@ -121,6 +121,21 @@ def check_output_path(path: str | os.PathLike, *, what: str = "output", probe: b
     return target
 
 
+def check_output_dir(path: str | os.PathLike, *, what: str = "output folder") -> Path:
+    """An output folder: an existing folder (a symlink to one is fine) or one that can be
+    created; a file, FIFO or device of that name, or an unwritable place, is an InputError."""
+    d = Path(path)
+    if str(path) == "":
+        raise InputError(f"{what} path is empty")
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{what} exists and is not a folder", path=str(d), expected="a folder")
+    if d.is_dir():
+        check_output_path(d / ".pbd_bt_check", what=what)
+    else:
+        check_output_path(d, what=what)
+    return d
+
+
 def _make_temp(target: Path) -> str:
     check_output_path(target)
     try:

@@ -838,3 +838,13 @@ def _output_cases(c: _Corpus, good_demo: str, good_actions: str, good_scene: str
     c.add("output-run-keep-report", ["run", TREE, "--mock", "--fail", "nowhere=grasp_lost", "-o", keep_run],
           "clobber", intact={keep_run: PREVIOUS})
     c.add("output-empty-name", ["recognise", good_demo, "-o", ""], "clobber")
+    # output folders (--out, --report-dir): a file, device or FIFO of that name is never used
+    afile = c.keep("outputs/a_file")
+    for tname, t in {"chardev": "/dev/null", "file": afile, "fifo": str(fifo), "unwritable": "/proc/pbd_bt_hostile"}.items():
+        c.add(f"output-dir-demo-{tname}", ["demo", "--out", t, "--fast", "--quiet"], "clobber", intact={afile: PREVIOUS})
+        c.add(f"output-dir-suite-{tname}", ["evaluate-suite", str(c.root), "--out", t], "clobber",
+              intact={afile: PREVIOUS})
+        c.add(f"output-dir-protocol-{tname}", ["synthetic-protocol", "--quick", "--out", t], "clobber",
+              intact={afile: PREVIOUS})
+        c.add(f"output-dir-report-dir-{tname}", ["evaluate-sim", TREE, "--scene", good_scene, "--seeds", "1",
+                                                 "--report-dir", t], "clobber", intact={afile: PREVIOUS})
