@@ -11,7 +11,7 @@ Guarantees (``docs/input-safety.md``):
   leaves any previous file untouched.
 * :class:`Outputs` makes several outputs one transaction: every file is produced under a
   temporary name first, and only when all of them are complete are they renamed (in order).
-* SIGTERM, SIGHUP and SIGINT while a temporary file exists (:func:`install_signal_cleanup`, done
+* SIGTERM, SIGHUP, SIGQUIT, SIGUSR1/2, SIGXCPU and SIGINT (:func:`install_signal_cleanup`, done
   by the CLI) raise in the main thread, so the ``finally`` clauses delete the temporary files;
   an ``atexit`` hook removes any that remain. (SIGKILL cannot be caught: nothing can clean up
   after it.)
@@ -63,12 +63,14 @@ atexit.register(_cleanup_temps)
 
 
 def install_signal_cleanup() -> None:
-    """Turn SIGTERM and SIGHUP into a :class:`Terminated` exception in the main thread (SIGINT
-    already raises KeyboardInterrupt), so writers unwind and delete their temporary files."""
+    """Turn the terminating signals that can be caught (SIGTERM, SIGHUP, SIGQUIT, SIGUSR1/2,
+    SIGXCPU; SIGINT already raises KeyboardInterrupt) into a :class:`Terminated` exception in the
+    main thread, so writers unwind and delete their temporary files. Handlers another program
+    installed (not ``SIG_DFL``) are left alone."""
     def handler(signum: int, frame: Any) -> None:
         raise Terminated(signum)
 
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2, signal.SIGXCPU):
         try:
             if signal.getsignal(sig) in (signal.SIG_DFL, None):
                 signal.signal(sig, handler)

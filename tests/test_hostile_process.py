@@ -157,3 +157,36 @@ def test_tiny_timestep_is_refused_before_any_physics():
     with pytest.raises(ValidationError, match="timestep"):
         parse_scene(text, "s.yaml", known_classes=None)
     assert time.perf_counter() - t0 < 1.0
+
+
+_SIGNAL_CHILD = r"""
+import os, signal, sys, time
+from pathlib import Path
+from pbd_bt.fileio import Outputs, Terminated, install_signal_cleanup
+install_signal_cleanup()
+out = Path(sys.argv[1])
+try:
+    with Outputs() as o:
+        o.text(out / "a.json", "{}")
+        tmp = o.path(out / "b.mp4")
+        tmp.write_bytes(b"half a video")
+        print("ready", flush=True)
+        time.sleep(30)  # the signal arrives here, while both temporary files exist
+except Terminated as exc:
+    sys.exit(128 + exc.signum)
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGINT],
+                         ids=lambda s: signal.Signals(s).name)
+def test_signals_during_a_transaction_leave_no_files(tmp_path, sig):
+    proc = subprocess.Popen([sys.executable, "-c", _SIGNAL_CHILD, str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    assert len(list(tmp_path.iterdir())) == 2  # the two temporary files
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == (130 if sig == signal.SIGINT else 128 + sig), err
+    assert list(tmp_path.iterdir()) == []
