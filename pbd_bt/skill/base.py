@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import re
+import weakref
 from dataclasses import dataclass, field
 from collections.abc import Mapping
 from typing import Any, ClassVar
@@ -400,6 +401,11 @@ class PortError(Exception):
         self.reason = reason
 
 
+# Skill class -> (its ports tuple, name -> Port): validation asks for it per leaf.
+_PORT_MAPS: "weakref.WeakKeyDictionary[type, tuple[tuple[Port, ...], dict[str, Port]]]" = \
+    weakref.WeakKeyDictionary()
+
+
 class Skill(py_trees.behaviour.Behaviour):
     """Base class of every skill. Subclass, declare ``ports``, decorate with ``@register_skill``.
 
@@ -445,7 +451,12 @@ class Skill(py_trees.behaviour.Behaviour):
     # --- class-level metadata --------------------------------------------------------------------
     @classmethod
     def port_map(cls) -> dict[str, Port]:
-        return {p.name: p for p in cls.ports}
+        """Port name -> Port (a fresh dict; built once per ``ports`` tuple)."""
+        cached = _PORT_MAPS.get(cls)
+        if cached is None or cached[0] is not cls.ports:
+            cached = (cls.ports, {p.name: p for p in cls.ports})
+            _PORT_MAPS[cls] = cached
+        return dict(cached[1])
 
     @classmethod
     def summary(cls) -> str:
