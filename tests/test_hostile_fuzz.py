@@ -377,3 +377,39 @@ def test_alias_bombs_are_refused_fast(reader, tmp_path):
             p.write_text(bomb)
             Params.load(p)
     assert time.perf_counter() - t0 < 1.0
+
+
+def _se_frame(k: int) -> dict:
+    return {"name": f"7/{k + 1:04d}.jpg", "labels": [
+        {"box2d": {"x1": 10.0 + k, "y1": 10.0, "x2": 50.0 + k, "y2": 50.0}, "category": "cup", "gt_annotation": "object 0"},
+        {"box2d": {"x1": 100.0, "y1": 20.0, "x2": 130.0, "y2": 60.0}, "category": "hand", "gt_annotation": "hand"}]}
+
+
+SOMETHING_ELSE = {"7": [_se_frame(k) for k in range(4)]}
+
+
+@FUZZ
+@given(mutated(SOMETHING_ELSE))
+def test_something_else_file(doc):
+    from pbd_bt.observe.something_else import load_something_else
+    with tempfile.TemporaryDirectory() as d:
+        p = _write(Path(d), "se.json", _dump_json(doc))
+        demo = _safe(load_something_else, p, "7")
+    if demo is not None:
+        for o in demo.objects.values():
+            assert not np.isinf(o.box).any()
+
+
+OBJECT_LIST = {"mug": "Mug", "plant": "Plant"}
+
+
+@FUZZ
+@given(mutated(OBJECT_LIST) | values, st.booleans())
+def test_grounding_object_list(doc, as_json):
+    from pbd_bt.tree.grounding import load_scene_objects
+    with tempfile.TemporaryDirectory() as d:
+        text = _dump_json(doc) if as_json else yaml.safe_dump(doc, allow_unicode=True)
+        p = _write(Path(d), "objects.json" if as_json else "objects.yaml", text)
+        objs = _safe(load_scene_objects, p)
+    if objs is not None:
+        assert all(isinstance(k, str) and isinstance(v, str) for k, v in objs.items())
