@@ -67,9 +67,11 @@ def video_ids(path: str | Path) -> list[str]:
 
 
 def _num(v: Any, what: str, path: str, frame: int | None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v))
+            or abs(v) > 1e6):  # pixels: larger values only overflow the hand linking's distances
         from pbd_bt.reading import printable
-        raise InputError(f"{what} is {printable(v, 40)}", path=path, frame=frame, expected="a finite number (pixels)")
+        raise InputError(f"{what} is {printable(v, 40)}", path=path, frame=frame,
+                         expected="a finite number of pixels within ±1e6")
     return float(v)
 
 
