@@ -500,10 +500,13 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
     release = min(ep.end, max(last_motion, ep.settled_at) + fd.th_n)
     if release >= n - 1:
         return None, "demonstration ends while holding"
-    if ep.end >= n - 1 and ep.lifted_at is not None and ep.settled_at <= ep.lifted_at:
+    if ep.lifted_at is not None and ep.settled_at <= ep.lifted_at and ep.end >= n - 1:
         # the hand is at the object to the last frame, and the object never left the place it
         # was lifted to: it is still held there when the clip ends, not put down
         return None, "demonstration ends while holding"
+    if ep.lifted_at is not None and not ep.held_from_start and release - ep.lifted_at < fd.th_n:
+        # released within th_n of leaving its rest: nothing was carried (a box that jumped)
+        return None, "not carried: released as soon as it left its rest"
     cons = d.object.constraint_ids("object")
     after = slice(release + 1, min(n, release + 1 + max(fd.th_n, int(fd.demo.fps))))
     if fd.eval('C9', h=ep.hand, o=ep.obj)[after].mean() > 0.5 \
