@@ -643,9 +643,10 @@ class ObjectDiscovery:
                 rejected[inst] = (f"nothing changed where it stood (pick {pick_change:.2f}, place "
                                   f"{place_change:.2f}): not an object apart from the hand")
                 continue
+            tracked = box.copy()  # before the rest fill: what the sources saw (and the tracker filled)
             filled = self._fill_rest(box, int(rows[0]), int(rows[-1]), offset)
             srcs = {s: sum(1 for _, lab in obs if lab == s) for s in SOURCES}
-            found.append({"inst": inst, "box": box, "rows": rows, "score": tr.score, "sources": srcs,
+            found.append({"inst": inst, "box": box, "tracked": tracked, "rows": rows, "score": tr.score, "sources": srcs,
                           "travel": travel, "pick_change": pick_change, "place_change": place_change,
                           "rest_filled": filled})
         # one object, several tracks (two sources, a lost and re-found track): merge
@@ -698,7 +699,7 @@ class ObjectDiscovery:
                     inside = np.array([_inter(box[r], dt.box[r]) / max(min(_area(box[r]), _area(dt.box[r])), 1e-9)
                                        for r in both])
                     same_rows = (ious >= cfg.same_track_iou) | (inside >= cfg.same_track_inside)
-                    if np.sum(same_rows) >= max(2, 0.3 * len(rows)):
+                    if np.sum(same_rows) >= max(3, 0.5 * len(both)):
                         same = dinst
                         break
             rest_before, rest_after = self._rests(box, rows)
@@ -720,8 +721,11 @@ class ObjectDiscovery:
                     outside = np.ones(len(nb), bool)
                     if len(have):
                         outside[have[0]:have[-1] + 1] = False
-                    miss = outside & np.isfinite(box).all(axis=1)
-                    nb[miss] = box[miss]
+                    # only rows the sources saw: a rest fill of the discovered track is its own
+                    # hypothesis, the detector's track has its own rests
+                    seen = f["tracked"]
+                    miss = outside & np.isfinite(seen).all(axis=1)
+                    nb[miss] = seen[miss]
                     out[same] = ObjectTrack(dt.instance, dt.label, nb, dt.score)
                     rec["filled_rows"] = int(miss.sum())
                 meta_objs[same] = rec
