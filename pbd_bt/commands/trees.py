@@ -204,7 +204,7 @@ def _check_fail_targets(spec: Any, fail: dict[str, Any], tree_path: str) -> None
                              else "a node name or skill name of the tree")
 
 
-def _write_run_outputs(report: Any, report_path: str, video_tmp: Any = None, video: str | None = None) -> None:
+def _write_run_outputs(report: Any, report_path: str, video: str | None = None) -> None:
     """The report and its status picture (and the run's video) as one transaction."""
     from pbd_bt.fileio import Outputs
     from pbd_bt.view.picture import picture_path, write_status_picture
