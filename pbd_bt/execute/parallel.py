@@ -116,10 +116,13 @@ def _preload() -> None:
     import pbd_bt.execute.sim.world  # noqa: F401
 
 
+#: math-library thread pools of a worker: one thread, so N workers use N cores, not N x cores
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def _worker_init() -> None:
-    # One episode per worker process: keep each worker's math libraries single-threaded so N
-    # workers use N cores, not N x cores.
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for k, v in _ONE_THREAD.items():
+        os.environ.setdefault(k, v)
     try:
         import torch
 
@@ -179,14 +182,27 @@ def run_episodes(episodes: Sequence[Episode], *, jobs: int = 1, ray: str | None 
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        # fork: workers inherit the imported simulator (seconds saved per worker); the parent
-        # never builds a scene, so no PhysX state is copied.
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+        # fork (default where available): workers inherit the imported simulator (seconds saved
+        # per worker); the parent never builds a scene, so no PhysX state is copied. spawn
+        # (PBD_BT_START_METHOD=spawn): fresh interpreters whose math libraries start with one
+        # thread (the environment below is read when they load).
+        method = os.environ.get("PBD_BT_START_METHOD") or (
+            "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
         if method == "fork":
             _preload()
         ctx = multiprocessing.get_context(method)
-        with ProcessPoolExecutor(max_workers=min(jobs, len(episodes)), mp_context=ctx,
-                                 initializer=_worker_init) as pool:
+        saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+        os.environ.update({k: os.environ.get(k) or v for k, v in _ONE_THREAD.items()})
+        try:
+            pool = ProcessPoolExecutor(max_workers=min(jobs, len(episodes)), mp_context=ctx,
+                                       initializer=_worker_init)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        with pool:
             futures = {pool.submit(run_episode, ep): i for i, ep in enumerate(episodes)}
             for fut in as_completed(futures):
                 i = futures[fut]
