@@ -29,8 +29,7 @@ from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 from pbd_bt.errors import InputError
 
 if TYPE_CHECKING:  # the types only; importing them at run time would pull in numpy/py_trees
-    from pbd_bt.execute.mock import RunReport
-    from pbd_bt.execute.sim.runner import ExecutionReport
+    from pbd_bt.execute.run import RunReport
     from pbd_bt.observe.demonstration import Demonstration
     from pbd_bt.observe.perception_config import PerceptionConfig
     from pbd_bt.recognise.action_defs import ActionSequence
@@ -232,7 +231,7 @@ def save_tree(spec: TreeSpec, path: str | Path) -> None:
 def run_tree(spec: TreeSpec | str | Path, *, scene: str | Path | None = None, seed: int = 0,
              robot: str | None = None, mock: bool | None = None, video: str | Path | None = None,
              report: str | Path | None = None, picture: bool = True,
-             remove: Iterable[str] = (), **options: Any) -> RunReport | ExecutionReport:
+             remove: Iterable[str] = (), **options: Any) -> RunReport:
     """Run a tree: in the simulator (``scene=``) or on the deterministic mock world (``mock=True``).
 
     Args:
@@ -305,7 +304,7 @@ class PipelineResult:
     demo: Demonstration
     actions: ActionSequence
     tree: TreeSpec
-    report: RunReport | ExecutionReport
+    report: RunReport
 
 
 def run_pipeline(source: str | Path, *, scene: str | Path | None = None, seed: int = 0,
