@@ -149,11 +149,14 @@ def _timeline_png(demo: Any) -> str:
         return "data:image/png;base64," + base64.b64encode(out.read_bytes()).decode()
 
 
-def _video_src(report: Mapping[str, Any], video: str | Path | None, out: Path, embed: bool) -> str | None:
+def _video_src(report: Mapping[str, Any], video: str | Path | None, out: Path, embed: bool,
+               base: Path | None = None) -> str | None:
     path = video or report.get("video")
     if not path:
         return None
     p = Path(path)
+    if not p.is_file() and video is None and base is not None and (base / p.name).is_file():
+        p = base / p.name  # the report and its video moved together
     if not p.is_file():
         raise InputError("the run's video is not found (give --video, or --no-video)", path=str(p))
     if embed and p.stat().st_size <= MAX_EMBED_BYTES:
@@ -333,7 +336,7 @@ def render_html(report: Mapping[str, Any], *, out: str | Path = "run.html", tree
     # the report's own record of where each leaf came from, else the tree file's
     prov = {m["name"]: dict(m["provenance"]) for m in tl["nodes"] if m.get("provenance")} or provenance_of(spec)
     demo = _demo_info(prov, Path(base or "."), demo_plot)
-    vsrc = _video_src(report, video, Path(out), embed_video) if with_video else None
+    vsrc = _video_src(report, video, Path(out), embed_video, Path(base) if base else None) if with_video else None
     leaves = {l.get("path"): l for l in report.get("leaves", []) or []}
     data = {"timeline": tl, "end_time": end, "colours": STATUS_COLOURS,
             "report": {k: report.get(k) for k in ("tree", "status", "seed", "scene", "world", "ticks",
