@@ -154,3 +154,15 @@ def test_batch_with_an_unknown_robot_fails_before_running(tmp_path):
                  f"scenes: [{SCENE}]\nrobots: [panda, nao]\nseeds: 1\n")
     assert main(["evaluate-batch", str(p), "-o", str(tmp_path / "out.json")]) == 2
     assert not (tmp_path / "out.json").exists()
+
+
+def test_bench_parallel_reports_episodes_per_minute(tree_file):
+    from pbd_bt.bench import STAGES
+    from pbd_bt.execute.parallel import bench_parallel
+
+    assert STAGES["parallel"] == "pbd_bt.execute.parallel:bench_parallel"
+    out = bench_parallel(workers=[1, 2], tree=str(tree_file), scene=str(SCENE), seeds=[0, 1])
+    assert out["episodes"] == 2
+    for w in (1, 2):
+        assert out[f"workers_{w}_episodes_per_min"] > 0 and out[f"workers_{w}_wall_s"] > 0
+        assert out[f"workers_{w}_same_results"] is True

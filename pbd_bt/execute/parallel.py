@@ -445,17 +445,19 @@ def evaluate_batch(batch: BatchSpec | str | Path, *, jobs: int = 1, ray: str | N
 # bench
 
 
-def bench_parallel(quick: bool = False, workers: Sequence[int] | None = None) -> dict[str, Any]:
+def bench_parallel(quick: bool = False, workers: Sequence[int] | None = None, *, tree: str | None = None,
+                   scene: str | None = None, seeds: Sequence[int] | None = None) -> dict[str, Any]:
     """Episodes per minute of ``evaluate`` with 1, 2 and N (= CPU count) worker processes, on
-    the watering tree (``trees/watering_plant.yaml`` in ``sim_scenes/plant_watering.yaml``),
-    the same seeds for each; also checks the per-seed results agree."""
+    the watering tree (``trees/watering_plant.yaml`` in ``sim_scenes/plant_watering.yaml``;
+    4 seeds with ``quick``, else 12), the same seeds for each; ``*_same_results``: the
+    per-seed results equal those of the first worker count."""
     from pbd_bt.resources import data_dir
 
-    tree = str(data_dir("trees") / "watering_plant.yaml")
-    scene = str(data_dir("sim_scenes") / "plant_watering.yaml")
+    tree = tree or str(data_dir("trees") / "watering_plant.yaml")
+    scene = scene or str(data_dir("sim_scenes") / "plant_watering.yaml")
     n_cpu = os.cpu_count() or 1
     counts = sorted(set(workers or [1, 2, n_cpu]))
-    seeds = list(range(4 if quick else 12))
+    seeds = list(seeds) if seeds is not None else list(range(4 if quick else 12))
     out: dict[str, Any] = {"episodes": len(seeds), "cpus": n_cpu}
     base = None
     for w in counts:
