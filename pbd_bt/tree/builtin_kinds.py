@@ -309,7 +309,7 @@ class SkillKind(NodeKind):
             checker.error(f"{path}.params", "params must be a mapping of port -> value")
             return
         cls = registry.get(node.skill)
-        for problem in cls.check_params(node.params):
+        for problem in checker.check_params(cls, node.params):
             where = f"{path}.params.{problem.port}" if problem.port else f"{path}.params"
             if problem.port is None and f"{path}.params" not in checker.problems.lines:
                 where = path
@@ -319,9 +319,11 @@ class SkillKind(NodeKind):
     def normalise(self, node: Any, registry: Any) -> Any:
         if isinstance(node.skill, str) and node.skill in registry and isinstance(node.params,
                                                                                  Mapping):
-            params = registry.get(node.skill).normalise_params(node.params)
-            if params != node.params or any(type(params[k]) is not type(v)
-                                            for k, v in node.params.items()):
+            ports = registry.get(node.skill).port_map()
+            # only an int on a float port (or a list) changes; a loaded tree rarely has one
+            if any((type(v) is int and k in ports and ports[k].type is float)
+                   or type(v) is list for k, v in node.params.items()):
+                params = registry.get(node.skill).normalise_params(node.params)
                 return replace(node, params=params)
         return node
 

@@ -92,9 +92,23 @@ class TreeValidator:
         self.names: dict[str, str] = {}
         self.cyclic: set[str] = set()
         self.count = 0
+        self._param_checks: dict[Any, list[Any]] = {}
 
     def error(self, path: str | None, message: str, **kwargs: Any) -> None:
         self.problems.error(path, message, **kwargs)
+
+    def check_params(self, cls: Any, params: Mapping[str, Any]) -> list[Any]:
+        """``cls.check_params(params)``, once per distinct parameter set in this tree (compiled
+        trees repeat the same leaf parameters many times)."""
+        try:
+            key = (cls, tuple(params.items()))
+            hash(key)
+        except TypeError:
+            return cls.check_params(params)
+        found = self._param_checks.get(key)
+        if found is None:
+            found = self._param_checks[key] = cls.check_params(params)
+        return found
 
     # ---- entry ---------------------------------------------------------------------------------
     def run(self) -> None:
@@ -357,8 +371,8 @@ class TreeValidator:
         written.update(outputs)
         if changed:
             self.check_declared_objects(cls, params, path, node, origins)
-            own = {(p.port, p.message) for p in cls.check_params(node.params)}
-            for problem in cls.check_params(params):
+            own = {(p.port, p.message) for p in self.check_params(cls, node.params)}
+            for problem in self.check_params(cls, params):
                 if (problem.port, problem.message) in own:
                     continue  # reported on the leaf itself
                 where = origins.get(problem.port or "", path)
