@@ -518,11 +518,16 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
     far = fd.eval('C6', h=ep.hand, o=ep.obj)[look]
     support = "C11"
     if on.mean() < 0.5:
+        # not on the table region: put onto something else (a rack, a bin, a vase; in a
+        # close-up whatever the view shows) - a release onto a support if the object, left
+        # by the hand, rests where it is and is really seen there (not a box kept by a tracker)
         gone = ~np.isfinite(fd.hands[ep.hand][look]).all(axis=1)  # the hand left the view
-        if _table_seen(fd) or not (far.any() or min_run(gone, fd.th_n).any()):
-            return None, "object is not on the table after release (C11)"
-        # no table in view (a close-up): the object, released, rests where it is and the hand
-        # leaves it - it was put onto whatever supports it
+        score = fd.demo.objects[ep.obj].score
+        seen = np.isfinite(fd.demo.objects[ep.obj].box[after]).all(axis=1)
+        if score is not None:
+            seen &= np.isfinite(score[after])
+        if not (far.any() or min_run(gone, fd.th_n).any()) or seen.mean() < 0.5:
+            return None, "object is not on the table after release (C11) and not seen resting on a support"
         support, on = "support", np.full(1, 0.5)
     conf = 0.6 + 0.4 * float(on.mean())
     if far.any():
@@ -538,11 +543,6 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
     end = ep.end if far.any() else release
     return Action(d.name, ep.hand, ep.obj, None, int(start), int(max(end, release)), round(conf, 3),
                   tuple(cons)), None
-
-
-def _table_seen(fd: FrameData) -> bool:
-    """A table is in the data: given by the input, or an object of the class Table."""
-    return fd.demo.table is not None or any(o.cls == "Table" for o in fd.scene.objects.values())
 
 
 def _opening_distance(fd: FrameData, obj: str, target: str, sel: np.ndarray) -> float:
