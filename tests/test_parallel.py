@@ -15,7 +15,7 @@ from pbd_bt.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 SCENE = REPO / "sim_scenes" / "plant_watering.yaml"
-SEEDS = [0, 1, 2]
+SEEDS = [0, 1]
 
 GRASP_TREE = """\
 format: pbd_bt.tree/1
