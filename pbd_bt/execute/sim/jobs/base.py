@@ -150,6 +150,16 @@ def offset_pose(p: Pose, d: Sequence[float]) -> Pose:
     return Pose.from_pq(np.asarray(p.p) + np.asarray(d, dtype=float), p.q)
 
 
+def pose7(pose: Pose) -> list[float]:
+    """``pose`` as the skills' pose value [x, y, z, qw, qx, qy, qz] (m, world frame; the
+    quaternion normalised with qw >= 0, so one orientation has one value)."""
+    q = np.asarray(pose.q, dtype=float)
+    q = q / (np.linalg.norm(q) or 1.0)
+    if q[0] < 0:
+        q = -q
+    return [float(v) for v in pose.p] + [float(v) for v in q]
+
+
 
 class SimJob:
     """Base: a generator-driven state machine with time budgets and metrics."""
@@ -198,7 +208,8 @@ class SimJob:
                                 f"{self.skill} exceeded its wall-clock budget of {self.world.job_wall_budget_s:.0f} s")
         except StopIteration as stop:
             res = stop.value if isinstance(stop.value, JobResult) else JobResult.success()
-            return self._finish(JobResult(res.status, res.reason, res.message, {**self._metrics(), **res.metrics}))
+            return self._finish(JobResult(res.status, res.reason, res.message, {**self._metrics(), **res.metrics},
+                                          outputs=res.outputs))
         except JobFailed as f:
             self._on_fail()
             return self._finish(JobResult.failure(f.reason, f.message, **self._metrics()))

@@ -17,7 +17,7 @@ import numpy as np
 from pbd_bt.execute.world import FailureReason, JobResult
 from pbd_bt.execute.sim.geometry import ObjectGeometry, Pose, quat_from_axis_angle, quat_mul, quat_to_mat, yaw_quat
 from pbd_bt.execute.sim.jobs.base import (DEBUG, RETREAT, JobFailed, SimJob, frame_quat, object_outside_table,
-                                          offset_pose, tcp_line, tcp_line_slerp, tilt_of)
+                                          offset_pose, pose7, tcp_line, tcp_line_slerp, tilt_of)
 from pbd_bt.execute.sim.jobs.registry import register_sim_job
 
 @dataclass
@@ -176,7 +176,8 @@ class GraspJob(SimJob):
     approach (move to the stand-off pose, then straight in), close (fingers close; both pads
     must touch), lift (attach, straight up 10 cm), upright (only for an object picked up fallen
     over or leaning: turn it upright in the hand). Success: the object rose with the gripper
-    (and is upright). OBJECT_LOST if it is off the table.
+    (and is upright); output ``grasp_pose``: the TCP pose [x, y, z, qw, qx, qy, qz] (world, m)
+    the fingers closed at. OBJECT_LOST if it is off the table.
     """
 
     def run(self):
@@ -184,7 +185,7 @@ class GraspJob(SimJob):
         name = self.object_param()
         assert name is not None
         if w.held == name:
-            return JobResult.success(f"already holding {name}")
+            return JobResult.success(f"already holding {name}", outputs={"grasp_pose": pose7(self.env.tcp_pose())})
         self._check(name)
         self.phase = "plan"
         w.sync_planner()
@@ -202,12 +203,13 @@ class GraspJob(SimJob):
         yield from self.follow(self.time_path(app))
         self.phase = "close"
         yield from self._close(name, cand, stand_off)
+        closed_at = pose7(self.env.tcp_pose())  # the grasp_pose output: where the fingers closed
         w.attach(name)
         w.grasp_kind = cand.kind
         self.phase = "lift"
         yield from self._lift(name, lift_h)
         up = f", turned upright from {self.metrics['uprighted_from_deg']:.0f} deg" if "uprighted_from_deg" in self.metrics else ""
-        return JobResult.success(f"holding {name} ({cand.kind} grasp{up})")
+        return JobResult.success(f"holding {name} ({cand.kind} grasp{up})", outputs={"grasp_pose": closed_at})
 
     # -- steps ------------------------------------------------------------------------------------
     def _check(self, name: str) -> None:

@@ -17,8 +17,9 @@ class PlaceJob(SimJob):
     """Place the held ``object`` (params: object, location, pose, target, approach_height, hand).
 
     ``location`` (as the ``place`` skill's port): ``original`` (where it was picked; the
-    default), ``pose`` (``pose`` = [x, y], [x, y, z] or [x, y, z, qw, qx, qy, qz]; only x, y are
-    used, the object stays upright), ``next_to`` (the nearest free spot on the table beside
+    default), ``pose`` (``pose`` = [x, y], [x, y, z] or [x, y, z, qw, qx, qy, qz], e.g. the
+    ``{key}`` a ``locate`` wrote; x, y are the spot on the table, a 7-pose's heading (yaw) is
+    tried first, the object is set down upright), ``next_to`` (the nearest free spot on the table beside
     ``target``, searched around it starting from the side the object comes from), ``on`` (on
     top of ``target``). A bare [x, y] as ``location`` and ``target`` without ``location`` (next
     to) are accepted too. Phases: plan (a yaw the wrist can reach: the original one when putting
@@ -162,12 +163,16 @@ class PlaceJob(SimJob):
 
     def _yaws(self, name: str) -> list[float]:
         """Yaws to put the object down with (rad): the original one when putting it back, else the
-        current one; then turned variants (the wrist may not reach every yaw)."""
+        current one (a 7-pose's own heading before it); then turned variants (the wrist may not
+        reach every yaw)."""
         w = self.world
         yaw_now = yaw_of(self.env.objects[name].pose().q)
         yaws = []
+        pose = self.params.get("pose")
         if self.params.get("location", "original") == "original":
             yaws.append(yaw_of(w.origins[name].q))
+        elif self.params.get("location") == "pose" and isinstance(pose, (list, tuple)) and len(pose) == 7:
+            yaws.append(yaw_of(pose[3:]))  # a full pose (e.g. from locate): its heading first
         yaws.append(yaw_now)
         for d in (math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2, 3 * math.pi / 4, -3 * math.pi / 4, math.pi):
             yaws.append(yaw_now + d)
