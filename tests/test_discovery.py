@@ -202,3 +202,31 @@ def test_unknown_source_is_refused():
     from pbd_bt.observe.discovery import DiscoveryConfig
     with pytest.raises(ValueError, match="unknown discovery source"):
         DiscoveryConfig(sources=("motion", "magic"))
+
+
+def test_clip_folder_errors(tmp_path):
+    from pbd_bt.errors import InputError
+    from pbd_bt.observe.clips import labelled_clips
+    with pytest.raises(InputError, match="no such folder"):
+        labelled_clips(tmp_path / "missing")
+    (tmp_path / "a.mp4").write_bytes(b"")  # a video without labels is no labelled clip
+    with pytest.raises(InputError, match="no labelled clips"):
+        labelled_clips(tmp_path)
+    (tmp_path / "a.json").write_text("{}")
+    assert [v.name for v, _ in labelled_clips(tmp_path)] == ["a.mp4"]
+
+
+def test_evaluate_clips_cli_bad_folder_exits_2(tmp_path):
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "evaluate-clips", str(tmp_path / "none")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no such folder" in r.stderr
+
+
+def test_observe_cli_refuses_unknown_discovery_source(tmp_path):
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "observe", str(tmp_path), "--discovery-sources",
+                        "motion,magic"], capture_output=True, text=True)
+    assert r.returncode == 2 and "unknown discovery source" in r.stderr
