@@ -112,7 +112,9 @@ def detect_up_axis(boxes: list[np.ndarray], hands: list[np.ndarray] | None = Non
 
     * objects at rest share one support height: spread of their resting support heights;
     * lifting only moves an object up from its rest: how far objects dip *below* rest;
-    * hands work above the table: how far hands go below the objects' support height.
+    * hands work above the table: how far hands go below the objects' support height;
+    * an object put down returns to the table's height: how far its last rest differs from its
+      first along the axis.
 
     Returns the best axis and all scores (for reporting how clear the choice was).
     """
@@ -140,7 +142,13 @@ def detect_up_axis(boxes: list[np.ndarray], hands: list[np.ndarray] | None = Non
         table = float(np.median(rest))
         hand_below = [max(0.0, float(np.percentile(table - _support(h, ax, sign), 90)))
                       for h in hand_boxes if len(h)]
-        score = float(np.std(rest)) + float(np.mean(below)) + (float(np.mean(hand_below)) if hand_below else 0.0)
+        # an object put down comes back to the table's height, wherever it lands horizontally:
+        # how far its last rest differs from its first along the candidate axis (a motion
+        # capture's fixed boxes make the other facts weak; this one separates +z from -y there)
+        settle = [abs(float(np.median(b[-30:, ax] + b[-30:, 3 + ax]) - np.median(b[:30, ax] + b[:30, 3 + ax]))) / 2
+                  for b in usable if len(b) >= 60]
+        score = float(np.std(rest)) + float(np.mean(below)) + (float(np.mean(hand_below)) if hand_below else 0.0) \
+            + (float(np.mean(settle)) if settle else 0.0)
         scores[name] = score / scale
     best = min(scores, key=scores.get)
     return best, scores
