@@ -69,9 +69,9 @@ def test_plugin_sim_job_is_registered(plugin_path):
     code = "from pbd_bt.execute.sim.jobs import sim_job_names; print(sim_job_names())"
     env = dict(os.environ, PYTHONPATH=str(plugin_path))
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
-    assert r.stdout.strip() == "['grasp', 'place', 'pour', 'stir']", r.stderr
+    assert r.stdout.strip() == "['grasp', 'locate', 'place', 'pour', 'stir']", r.stderr
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert r.stdout.strip() == "['grasp', 'place', 'pour']", r.stderr
+    assert r.stdout.strip() == "['grasp', 'locate', 'place', 'pour']", r.stderr
 
 
 def test_stir_from_a_real_take_runs_in_simulation(plugin_path, kit_takes, tmp_path):
