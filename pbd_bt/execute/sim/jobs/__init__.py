@@ -2,8 +2,9 @@
 
 Owns: the registry (:mod:`~pbd_bt.execute.sim.jobs.registry`, entry-point group
 ``pbd_bt.sim_jobs``), the job base class and motion primitives (:mod:`~pbd_bt.execute.sim.jobs.base`)
-and the built-in jobs :mod:`~pbd_bt.execute.sim.jobs.grasp`, :mod:`~pbd_bt.execute.sim.jobs.place`,
-:mod:`~pbd_bt.execute.sim.jobs.pour`. Writing a job for a new skill::
+and the built-in jobs :mod:`~pbd_bt.execute.sim.jobs.grasp`, :mod:`~pbd_bt.execute.sim.jobs.locate`,
+:mod:`~pbd_bt.execute.sim.jobs.place`, :mod:`~pbd_bt.execute.sim.jobs.pour`. A job reports its skill's
+output ports as ``JobResult.success(..., outputs={port: value})``. Writing a job for a new skill::
 
     from pbd_bt.execute.sim.jobs import JobFailed, SimJob, register_sim_job
 

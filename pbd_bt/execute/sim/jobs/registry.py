@@ -9,7 +9,7 @@ without a sim job fails with ``unsupported``. Packages declare::
     stir = "my_pkg.sim_stir"               # a module: importing it runs its @register_sim_job
     whisk = "my_pkg.sim_stir:WhiskJob"     # or a SimJob subclass (registered under the entry name)
 
-The built-ins (grasp, place, pour) use the same group (``builtin = "pbd_bt.execute.sim.jobs.builtin"``).
+The built-ins (grasp, locate, place, pour) use the same group (``builtin = "pbd_bt.execute.sim.jobs.builtin"``).
 Discovery runs once, on the first lookup; an entry point that fails to import raises
 :class:`SimJobPluginError` naming it. This module imports no simulator (no sapien, mplib).
 """
