@@ -11,7 +11,8 @@ import pytest
 
 from pbd_bt.errors import ValidationError
 from pbd_bt.resources import data_dir, package_data
-from pbd_bt.synth.demonstrator import (Viewpoint, check_script, load_script, make_plan, parse_script)
+from pbd_bt.synth.demonstrator import Viewpoint, make_plan
+from pbd_bt.synth.script import check_script, load_script, parse_script
 from pbd_bt.execute.sim.scene_spec import load_scene
 
 DEMOS = package_data("demos")
@@ -263,7 +264,7 @@ def test_bundled_demo_files_are_consistent():
 def test_bundled_demo_is_recognised_as_its_truth():
     from pbd_bt.knowledge.ontology import Ontology
     from pbd_bt.recognise.recogniser import recognise
-    from pbd_bt.synth.render import compare_sequences, observe_rendered
+    from pbd_bt.synth.evaluate import compare_sequences, observe_rendered
     video, truth_p, colour_p = _bundled()
     demo = observe_rendered(video, colour_p)
     assert set(demo.hands) >= {"right"}
@@ -280,12 +281,12 @@ def test_evaluate_rendered_compiles_and_runs_the_recognised_sequence(tmp_path):
     # demonstration, compiled for its scene and executed by the Panda
     from pbd_bt.knowledge.ontology import Ontology
     from pbd_bt.recognise.recogniser import recognise
-    from pbd_bt.synth.render import _compile_and_run, observe_rendered
+    from pbd_bt.synth.evaluate import compile_and_run, observe_rendered
     from pbd_bt.tree import load_tree
     video, _, colour_p = _bundled()
     onto = Ontology.load()
     rec = recognise(observe_rendered(video, colour_p), onto)
-    row = _compile_and_run(rec.sequence, PLANT, "watering_plant", 1, onto, tmp_path)
+    row = compile_and_run(rec.sequence, PLANT, "watering_plant", 1, onto, tmp_path)
     assert row["robot_success"] is True and row["robot_failure"] is None, row
     spec = load_tree(row["tree"])
     assert spec.name.startswith("watering_plant")

@@ -37,7 +37,7 @@ def _scene_path(arg: str) -> Path:
 
 def _default_script(scene: Path) -> Path | None:
     from pbd_bt.resources import package_data
-    from pbd_bt.synth.render import SCENARIOS
+    from pbd_bt.synth.evaluate import SCENARIOS
     for name, (scene_file, script) in SCENARIOS.items():
         if scene.name == scene_file:
             return package_data("demos") / script
@@ -70,7 +70,7 @@ def cmd_render_demo(args) -> int:
 
 
 def cmd_evaluate_rendered(args) -> int:
-    from pbd_bt.synth.render import evaluate_rendered
+    from pbd_bt.synth.evaluate import evaluate_rendered
     first = args.first_seed
     seeds = list(range(first, first + args.seeds))
     out = Path(args.out)
