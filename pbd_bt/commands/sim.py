@@ -29,6 +29,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--robot", metavar="NAME",
                    help="the robot that runs the tree (a registered robot: panda, fetch, plugins'; "
                         "default: the one the scene mounts)")
+    p.add_argument("--wall-budget", type=cliargs.positive(86400.0), default=None, metavar="S",
+                   help="wall-clock seconds each skill may take (default: twice the leaf budget, at least "
+                        "120); raise it on a loaded machine, where planning alone can take minutes")
     p.add_argument("--leaf-budget", type=cliargs.positive(3600.0), default=60.0, metavar="S",
                    help="simulated seconds each skill may take (default 60)")
     p.add_argument("--min-rate", type=cliargs.fraction(), default=None, metavar="P",
@@ -73,6 +76,8 @@ def cmd_evaluate_sim(args: argparse.Namespace) -> int:
         from pbd_bt.execute.sim.robots import get_robot
         get_robot(args.robot)  # an unknown name fails here (exit 2)
         robot_kw["robot"] = args.robot
+    if args.wall_budget is not None:
+        robot_kw["world_kwargs"] = {"job_wall_budget_s": float(args.wall_budget)}
     ev = evaluate(spec, args.scene, range(args.first_seed, args.first_seed + args.seeds),
                   jobs=args.jobs, ray=args.ray, progress=not args.no_progress, remove=args.remove,
                   report_dir=args.report_dir, time_budget_per_leaf=args.leaf_budget, inject=args.inject,
