@@ -143,14 +143,14 @@ class NameMapper:
             return self._anchors
         out: dict[int, str | None] = {}
         explicit: dict[int, str] = {}
-        tables = self.onto._t  # the knowledge package's own tables (same package)
-        for cls, keys in tables.wordnet.items():
+        senses = self.onto.wordnet_senses()
+        for cls, keys in senses.items():
             for k in keys:
                 off = self._sense(k)
                 if off is not None:
                     explicit[off] = cls
         for cls in self.onto.classes():
-            if cls in tables.wordnet:
+            if cls in senses:
                 continue
             label = self.onto.label(cls)
             for nm in (label, re.sub(r"(?<=[a-z])(?=[A-Z])", " ", cls)):
@@ -215,16 +215,16 @@ class NameMapper:
         return NameMapping(raw, GENERIC_CLASS, "generic", (), _GENERIC, note)
 
     def _ontology_via(self, name: str, cls: str) -> tuple[str, float]:
-        from pbd_bt.knowledge.ontology import norm_name as _norm
+        from pbd_bt.knowledge.ontology import norm_name as _norm  # noqa: N813
         k = _norm(name)
         m = _INSTANCE_NUM.match(name)
         kb = _norm(m.group("base")) if m else k
         if kb == _norm(cls) or k == _norm(cls):
             return "class", 1.0
-        syn = {_norm(s) for s in self.onto._t.synonyms.get(cls, ())} | {_norm(self.onto.label(cls))}
+        syn = {_norm(s) for s in self.onto.synonyms(cls)} | {_norm(self.onto.label(cls))}
         if k in syn or kb in syn:
             return "label", 1.0
-        direct = self.onto._lookup(name) == cls or (m is not None and self.onto._lookup(m.group("base")) == cls)
+        direct = self.onto.lookup(name) == cls or (m is not None and self.onto.lookup(m.group("base")) == cls)
         return ("class_map", 1.0) if direct else ("words", _WORDS)
 
     def _finish(self, m: NameMapping) -> NameMapping:

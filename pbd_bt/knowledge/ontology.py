@@ -773,6 +773,19 @@ class Ontology:
             return None
         return self.resolve(name) or self.map_name(name).cls
 
+    def synonyms(self, cls: str) -> tuple[str, ...]:
+        """Every rdfs:label and skos:altLabel of a class (``()`` for an unknown name)."""
+        return tuple(self._t.synonyms.get(cls, ()))
+
+    def wordnet_senses(self) -> dict[str, tuple[str, ...]]:
+        """Class -> its ``wordnetSense`` annotations (WordNet noun senses as ``lemma.n.NN``)."""
+        return {k: tuple(v) for k, v in self._t.wordnet.items()}
+
+    def lookup(self, name: str) -> str | None:
+        """The class a name denotes exactly (class name, label, synonym or class-map alias,
+        ignoring case and separators) - no instance-number or trailing-word fallbacks."""
+        return self._lookup(name) if isinstance(name, str) else None
+
     def _lookup(self, name: str) -> str | None:
         return self._index.get(norm_name(name))
 
