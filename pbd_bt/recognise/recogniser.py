@@ -402,11 +402,13 @@ def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -
         import dataclasses
         rise, need = lift_height(fd, ep.obj, ep.start, ep.end), fd.rise_for(ep.obj)
         first_held = _in_hand_when_first_seen(fd, ep)
-        # a hold seen from its middle: the object is in the hand when first seen, and either
-        # enters the view with the hand (it was carried in) or is lowered onto a support; an
-        # object resting in full view under a hand at the first frame (a push under way) is not
-        held_start = first_held and (_enters_view(fd, ep.obj)
-                                     or lower_height(fd, ep.obj, ep.start, ep.end) >= need)
+        # a hold seen from its middle: the object is in the hand when first seen, and is lowered
+        # onto a support (or enters the view with the hand and comes down); an object resting
+        # in full view under a hand at the first frame (a push under way) is not
+        # (it must come down before the place: carried into view, by at least half the rise a
+        # pick needs - a track that starts on an object being raised gives no place)
+        drop = lower_height(fd, ep.obj, ep.start, ep.end) if first_held else 0.0
+        held_start = first_held and (drop >= need or (_enters_view(fd, ep.obj) and drop >= 0.5 * need))
         if rise >= need:
             # lifted: a visible rest before it is a pick; without one, a hold from the start
             carried.append(dataclasses.replace(ep, held_from_start=True)
