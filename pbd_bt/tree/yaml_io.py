@@ -105,27 +105,50 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
     root: YNode | None = None
     docs = 0
     nokey, badkey = _NOKEY, _BADKEY
+    # A tree file repeats the same few plain scalars (keys, names, numbers): each distinct one
+    # is typed once per document.
+    typed: dict[str, Any] = {}
+    plain_scalar = _plain_scalar
+    # The innermost frame, unpacked (the hot path: a scalar in a mapping or a list).
+    frame: list[Any] | None = None
+    container: Any = None
+    in_map = False
     try:
         get = loader.get_event
-        check = loader.check_event
-        while check():
-            event = get()
+        while True:
+            event = get()  # None after the stream's end
             etype = type(event)
             if etype is scalar_ev:
                 if event.anchor is not None or event.tag is not None:
                     _check_event(event)
-                value = _plain_scalar(event.value) if event.implicit[0] else event.value
+                value = event.value
+                if event.implicit[0]:
+                    try:
+                        value = typed[value]
+                    except KeyError:
+                        value = typed[value] = plain_scalar(value)
                 line = event.start_mark.line + 1
-                if stack:
-                    frame = stack[-1]
-                    if frame[2] and frame[3] is nokey:  # a mapping key
-                        if isinstance(value, str):
-                            frame[3], frame[4] = value, line
+                if in_map:
+                    key = frame[3]  # type: ignore[index]
+                    if key is nokey:  # a mapping key
+                        if value.__class__ is str:
+                            frame[3], frame[4] = value, line  # type: ignore[index]
                         else:
                             problems.error(None, f"mapping key {value!r} is not a string "
                                                  f"(quote it)", line=line)
-                            frame[3], frame[4] = badkey, line
+                            frame[3], frame[4] = badkey, line  # type: ignore[index]
                         continue
+                    if key is not badkey:
+                        if key in container:
+                            problems.error(None, f"duplicate key {key!r} (first at line "
+                                                 f"{container[key][0]})", line=frame[4])  # type: ignore[index]
+                        else:
+                            container[key] = (frame[4], YNode("scalar", value, line))  # type: ignore[index]
+                    frame[3] = nokey  # type: ignore[index]
+                    continue
+                if frame is not None:
+                    container.append(YNode("scalar", value, line))
+                    continue
                 node = YNode("scalar", value, line)
             elif etype is map_ev or etype is seq_ev:
                 if event.anchor is not None or event.tag is not None:
@@ -133,20 +156,29 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                 if len(stack) >= limit:
                     raise _Rejected("nesting too deep", event.start_mark)
                 is_map = etype is map_ev
-                container: Any = {} if is_map else []
-                node = YNode("map" if is_map else "seq", container, event.start_mark.line + 1)
-                if stack and stack[-1][2] and stack[-1][3] is nokey:  # a collection as a key
+                items: Any = {} if is_map else []
+                node = YNode("map" if is_map else "seq", items, event.start_mark.line + 1)
+                if in_map and frame[3] is nokey:  # type: ignore[index]  # a collection as a key
                     problems.error(None, "mapping keys must be plain strings", line=node.line)
-                    stack[-1][3], stack[-1][4] = badkey, node.line
-                    stack.append([node, container, is_map, nokey, 0, True])
-                    continue
-                stack.append([node, container, is_map, nokey, 0])
+                    frame[3], frame[4] = badkey, node.line  # type: ignore[index]
+                    frame = [node, items, is_map, nokey, 0, True]
+                else:
+                    frame = [node, items, is_map, nokey, 0]
+                stack.append(frame)
+                container, in_map = items, is_map
                 continue
             elif etype is map_end or etype is seq_end:
-                frame = stack.pop()
-                if len(frame) > 5:  # it was a (rejected) key: the value comes next
+                done = stack.pop()
+                if stack:
+                    frame = stack[-1]
+                    container, in_map = frame[1], frame[2]
+                else:
+                    frame, container, in_map = None, None, False
+                if len(done) > 5:  # it was a (rejected) key: the value comes next
                     continue
-                node = frame[0]
+                node = done[0]
+            elif event is None:
+                break
             elif etype is yaml.AliasEvent:
                 raise _Rejected("YAML aliases (*name) are not allowed in tree files",
                                 event.start_mark)
@@ -158,21 +190,19 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                 continue
             else:
                 continue
-            if not stack:
+            if frame is None:
                 root = node
                 continue
-            frame = stack[-1]
-            if not frame[2]:
-                frame[1].append(node)
+            if not in_map:
+                container.append(node)
                 continue
             key = frame[3]
             if key is not badkey:
-                entries = frame[1]
-                if key in entries:
+                if key in container:
                     problems.error(None, f"duplicate key {key!r} (first at line "
-                                         f"{entries[key][0]})", line=frame[4])
+                                         f"{container[key][0]})", line=frame[4])
                 else:
-                    entries[key] = (frame[4], node)
+                    container[key] = (frame[4], node)
             frame[3] = nokey
     finally:
         loader.dispose()
