@@ -24,6 +24,7 @@ from pbd_bt.tree.spec import (FORMAT, MAX_DEPTH, MAX_FILE_BYTES, PROVENANCE_KEYS
 from pbd_bt.tree.validate import TreeValidator, check_tree, default_skills, normalise_tree
 
 _TAG = "tag:yaml.org,2002:"
+_PROVENANCE_SET = frozenset(PROVENANCE_KEYS)
 _TOP_KEYS = ("format", "name", "description", "scene", "objects", "blackboard", "root", "subtrees")
 if not getattr(yaml, "__with_libyaml__", False):  # pragma: no cover - Debian/PyPI wheels have it
     raise ImportError("PyYAML was built without libyaml; pbd-bt needs yaml.CSafeLoader")
@@ -259,6 +260,11 @@ class YamlReader:
     def __init__(self, problems: ProblemLog, kinds: KindRegistry):
         self.problems = problems
         self.kinds = kinds
+        # Looked up once per reading, not once per node: the kind keys (registry order) and
+        # each kind's allowed keys.
+        self._kind_keys = tuple(kinds.keys())
+        self._kind_set = frozenset(self._kind_keys)
+        self._allowed: dict[str, tuple[tuple[str, ...], frozenset[str]]] = {}
 
     # ---- helpers for kinds ----------------------------------------------------------------------
     def keys(self, y: YNode, allowed: Seq[str], what: str) -> None:
@@ -269,8 +275,13 @@ class YamlReader:
 
     def mark(self, path: str, entries: Mapping[str, tuple[int, YNode]]) -> None:
         lines = self.problems.lines
+        if not path:
+            for key, (key_line, _) in entries.items():
+                lines[key] = key_line
+            return
+        prefix = path + "."
         for key, (key_line, _) in entries.items():
-            lines[f"{path}.{key}" if path else key] = key_line
+            lines[prefix + key] = key_line
 
     def plain(self, y: YNode, *, allow_list: bool = True) -> tuple[bool, Any]:
         """A scalar, or a list of scalars (returned as a tuple)."""
@@ -296,6 +307,9 @@ class YamlReader:
         self.mark(path, y.value)
         out: dict[str, Any] = {}
         for key, (_, value) in y.value.items():
+            if value.kind == "scalar":  # the common case, as plain() reads it
+                out[key] = value.value
+                continue
             ok, plain = self.plain(value, allow_list=allow_list)
             if ok:
                 out[key] = plain
@@ -395,7 +409,7 @@ class YamlReader:
     def read_node(self, y: YNode, path: str, depth: int) -> Any:
         problems = self.problems
         problems.lines[path] = y.line
-        keys = self.kinds.keys()
+        keys = self._kind_keys
         if depth > MAX_DEPTH:
             problems.error(path, f"tree nested deeper than {MAX_DEPTH} levels")
             return None
@@ -405,7 +419,10 @@ class YamlReader:
             return None
         entries = y.value
         self.mark(path, entries)
-        found = [k for k in keys if k in entries]
+        kind_set = self._kind_set
+        found = [k for k in entries if k in kind_set]
+        if len(found) > 1:
+            found = [k for k in keys if k in entries]  # named in the registry's order
         if not found:
             unknown = [k for k in entries if k not in ("name", "provenance")]
             hint = f" (unknown key {unknown[0]!r})" if unknown else ""
@@ -417,7 +434,14 @@ class YamlReader:
                                                  f"use exactly one")
             return None
         kind = self.kinds.get(found[0])
-        self.keys(y, kind.yaml_keys(), f"a {kind.key} node")
+        allowed = self._allowed.get(kind.key)
+        if allowed is None:
+            yaml_keys = tuple(kind.yaml_keys())
+            allowed = self._allowed[kind.key] = (yaml_keys, frozenset(yaml_keys))
+        for key, (key_line, _) in entries.items():
+            if key not in allowed[1]:
+                problems.error(None, f"unknown key {key!r} in a {kind.key} node "
+                                     f"(allowed: {', '.join(allowed[0])})", line=key_line)
         if "name" not in entries:
             problems.error(path, f"{kind.key} node without a name")
             name: Any = None
@@ -442,7 +466,10 @@ class YamlReader:
         self.mark(path, y.value)
         values: dict[str, Any] = {}
         for key, (_, value) in y.value.items():
-            if key not in PROVENANCE_KEYS:
+            if key not in _PROVENANCE_SET:
+                continue
+            if value.kind == "scalar":  # the common case, as plain() reads it
+                values[key] = value.value
                 continue
             if key == "substitutions":
                 if value.kind != "seq":
