@@ -163,6 +163,8 @@ def load_something_else(path: str | Path, video: str | None = None, *, fps: floa
             objs[inst] = (clipped, cat)
         idx.append(k)
         per_frame.append((hands[:4], objs))
+    from pbd_bt.reading import check_frame_indices
+    check_frame_indices(idx, where)  # bounded: at most 100000 frames, a bounded span
     F = len(idx)
 
     # objects
