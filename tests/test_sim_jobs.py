@@ -60,7 +60,7 @@ def test_entry_points_modules_classes_and_broken_ones():
 
     reg = SimJobRegistry()
     assert reg.load_plugins([_EP("mod", types.ModuleType("m")), _EP("wipe", Wipe)]) == ["wipe"]
-    assert reg._jobs["wipe"] is Wipe  # noqa: SLF001  (the registry's own table)
+    assert reg.get("wipe") is Wipe
     with pytest.raises(SimJobPluginError, match="'bad = test:bad'.*neither a module nor a SimJob"):
         reg.load_plugins([_EP("bad", 42)])
     with pytest.raises(SimJobPluginError, match="failed to import: ImportError: no such"):
