@@ -199,7 +199,7 @@ class StirJob(SimJob):
         return [tcp_at(above)], down, ring
 
     def _plan(self, tool_name: str, target: str, tool: Tool, radius: float, turns: int) -> StirPlan:
-        """Try yaws of the turned-down tool, the hand's current yaw first, until the arm can
+        """Try yaws of the turned-down tool, the least turn of the wrist first, until the arm can
         reach above the target, go straight down, circle and come back up."""
         pl = self.world.planner
         n_ik, why = 0, "unreachable"
