@@ -319,8 +319,10 @@ class SkillKind(NodeKind):
     def normalise(self, node: Any, registry: Any) -> Any:
         if isinstance(node.skill, str) and node.skill in registry and isinstance(node.params,
                                                                                  Mapping):
-            ports = registry.get(node.skill).port_map()
             # only an int on a float port (or a list) changes; a loaded tree rarely has one
+            if not any(type(v) is int or type(v) is list for v in node.params.values()):
+                return node
+            ports = registry.get(node.skill).port_map()
             if any((type(v) is int and k in ports and ports[k].type is float)
                    or type(v) is list for k, v in node.params.items()):
                 params = registry.get(node.skill).normalise_params(node.params)

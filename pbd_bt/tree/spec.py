@@ -180,7 +180,15 @@ class Provenance:
         object.__setattr__(self, "substitutions", subs)
 
     def is_empty(self) -> bool:
-        return all(getattr(self, f.name) in (None, ()) for f in fields(self))
+        for name in _PROVENANCE_FIELDS:
+            value = getattr(self, name)
+            if value is not None and value != ():
+                return False
+        return True
+
+
+#: Provenance's field names, once (dataclasses.fields() per call is slow on big trees).
+_PROVENANCE_FIELDS = tuple(f.name for f in fields(Provenance))
 
 
 class _Composite:

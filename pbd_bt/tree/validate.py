@@ -93,6 +93,10 @@ class TreeValidator:
         self.cyclic: set[str] = set()
         self.count = 0
         self._param_checks: dict[Any, list[Any]] = {}
+        # per validation: each skill class's ports, object ports; provenance records found fine
+        self._ports: dict[Any, dict[str, Any]] = {}
+        self._object_ports: dict[Any, tuple[Any, ...]] = {}
+        self._fine_provenance: set[Any] = set()
 
     def error(self, path: str | None, message: str, **kwargs: Any) -> None:
         self.problems.error(path, message, **kwargs)
@@ -207,7 +211,10 @@ class TreeValidator:
         objects = self.spec.objects
         if not objects or not isinstance(objects, Mapping):
             return
-        for port in cls.object_ports():
+        object_ports = self._object_ports.get(cls)
+        if object_ports is None:
+            object_ports = self._object_ports[cls] = cls.object_ports()
+        for port in object_ports:
             value = params.get(port.name)
             if isinstance(value, str) and value and not is_ref(value) and value not in objects:
                 where = (origins or {}).get(port.name, f"{path}.params.{port.name}")
@@ -218,6 +225,24 @@ class TreeValidator:
         if not isinstance(prov, Provenance):
             self.error(path, "provenance must be a Provenance record")
             return
+        # Compiled trees repeat the same record on many nodes: one found fine is not re-checked
+        # (a record with problems is checked, and reported, at every path). The key holds the
+        # numbers' types: True == 1 == 1.0, but only the int is a valid action_index.
+        frames = prov.frames
+        key = (prov, type(prov.action_index), type(prov.confidence),
+               tuple(map(type, frames)) if isinstance(frames, tuple) else type(frames))
+        try:
+            if key in self._fine_provenance:
+                return
+        except TypeError:  # a field holds something unhashable: check it, it is wrong anyway
+            self._check_provenance(prov, path)
+            return
+        before = len(self.problems.problems)
+        self._check_provenance(prov, path)
+        if len(self.problems.problems) == before:
+            self._fine_provenance.add(key)
+
+    def _check_provenance(self, prov: Provenance, path: str) -> None:
         for key in ("source", "activity", "action", "note"):
             value = getattr(prov, key)
             if value is not None:
@@ -285,9 +310,10 @@ class TreeValidator:
             if state.get(name) is None:
                 visit(name, [name])
         self.cyclic = cyclic
-        # remap keys must be used by the subtree (typos otherwise pass silently)
+        # remap keys must be used by the subtree (typos otherwise pass silently); without
+        # subtree definitions no reference resolves, so there is nothing to walk
         used_cache: dict[str, set[str]] = {}
-        for path, node in walk_all(spec):
+        for path, node in (walk_all(spec) if spec.subtrees else ()):
             if isinstance(node, SubtreeRef) and node.subtree in spec.subtrees \
                     and node.subtree not in cyclic and isinstance(node.remap, Mapping):
                 used = keys_used(spec, node.subtree, used_cache, set())
@@ -338,7 +364,12 @@ class TreeValidator:
                 or not isinstance(node.params, Mapping):
             return
         cls = self.registry.get(node.skill)
-        ports = cls.port_map()
+        ports = self._ports.get(cls)
+        if ports is None:
+            ports = self._ports[cls] = cls.port_map()
+        if not bindings:
+            self._flow_unbound(node, path, ports, written)
+            return
         params: dict[str, Any] = {}
         origins: dict[str, str] = {}
         changed = False
@@ -380,6 +411,36 @@ class TreeValidator:
                 self.error(where, f"{node.skill} {node.name!r} (at {self.where(path)}, "
                                   f"subtree bound) gets {problem.port}={value!r}: "
                                   f"{problem.message}")
+
+
+    def _flow_unbound(self, node: SkillNode, path: str, ports: Mapping[str, Any],
+                      written: set[str]) -> None:
+        """:meth:`expand_skill` for a leaf outside any subtree binding (the leaf's own values,
+        checked already by its kind): only the blackboard data flow."""
+        blackboard = self.spec.blackboard if isinstance(self.spec.blackboard, Mapping) else {}
+        outputs: list[str] = []
+        for key, value in node.params.items():
+            if not is_ref(value):
+                continue
+            port = ports.get(key)
+            if port is None:
+                continue
+            bb_key = ref_key(value)
+            if port.output:
+                outputs.append(bb_key)
+                continue
+            if bb_key in blackboard:
+                ok, _, message = port.check(blackboard[bb_key])
+                if not ok:
+                    self.error(f"{path}.params.{key}", f"{node.skill} {node.name!r}: port {key} "
+                                                       f"reads blackboard {bb_key!r}: {message}")
+            elif bb_key not in written:
+                self.error(f"{path}.params.{key}", f"{node.skill} {node.name!r}: port {key} reads "
+                                                   f"{{{bb_key}}}, which nothing sets before it "
+                                                   f"(give it an initial value under blackboard: "
+                                                   f"or write it with an output port of an "
+                                                   f"earlier leaf)")
+        written.update(outputs)
 
 
 def _walk(node: Any, path: str, depth: int = 0) -> Any:
@@ -437,7 +498,11 @@ def normalise_tree(spec: TreeSpec, registry: Any = None, kinds: KindRegistry | N
 
     subtrees = {k: fix(v) for k, v in spec.subtrees.items()} \
         if isinstance(spec.subtrees, Mapping) else spec.subtrees
-    return replace(spec, root=fix(spec.root), subtrees=subtrees)
+    root = fix(spec.root)
+    if root is spec.root and (subtrees is spec.subtrees or (
+            isinstance(subtrees, dict) and all(subtrees[k] is v for k, v in spec.subtrees.items()))):
+        return spec  # nothing changed (a loaded tree): no copy
+    return replace(spec, root=root, subtrees=subtrees)
 
 
 def objects_used(spec: TreeSpec, registry: Any = None) -> list[str]:
