@@ -166,9 +166,9 @@ def fetch() -> RobotDescription:
         # stiffer than the Panda's (4e3): the Fetch carries its heavier links and the load further out
         arm_gains=(DriveGains(2.0e5, 2.0e4, 1.0e4),) + (DriveGains(2.0e4, 1.0e3, 1000.0),) * 7,
         self_collisions=False,
-        # Carrying a container of particles, the upper-arm roll keeps a steady ~2.2 mrad error
-        # (0.02 rad/s of tremor) against its drive: 3 mrad, ~1.5 mm at the hand, counts as there.
-        settle_tolerance=3e-3,
+        # Carrying a container of particles, the upper-arm roll keeps a steady 2-4 mrad error
+        # (0.02 rad/s of tremor) against its drive: 5 mrad, ~2 mm at the hand, counts as there.
+        settle_tolerance=5e-3,
         yaw_joint=1,
         # the torso is slow (0.1 m/s): 0.1 m of it weighs as much as 0.3 rad of the shoulder
         ik_weights=(4.5, 1.5, 1.5, 1.2, 1.0, 0.8, 0.6, 0.4),
