@@ -109,6 +109,7 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
     # A tree file repeats the same few plain scalars (keys, names, numbers): each distinct one
     # is typed once per document.
     typed: dict[str, Any] = {}
+    typed_get = typed.get
     plain_scalar = _plain_scalar
     # The innermost frame, unpacked (the hot path: a scalar in a mapping or a list).
     frame: list[Any] | None = None
@@ -124,10 +125,8 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                     _check_event(event)
                 value = event.value
                 if event.implicit[0]:
-                    try:
-                        value = typed[value]
-                    except KeyError:
-                        value = typed[value] = plain_scalar(value)
+                    known = typed_get(value, nokey)
+                    value = typed.setdefault(value, plain_scalar(value)) if known is nokey else known
                 line = event.start_mark.line + 1
                 if in_map:
                     key = frame[3]  # type: ignore[index]
