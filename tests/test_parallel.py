@@ -166,3 +166,6 @@ def test_bench_parallel_reports_episodes_per_minute(tree_file):
     for w in (1, 2):
         assert out[f"workers_{w}_episodes_per_min"] > 0 and out[f"workers_{w}_wall_s"] > 0
         assert out[f"workers_{w}_same_results"] is True
+    assert out["workers_1_cpu_bound_ratio"] == 1.0
+    # two seeds on two workers: each worker ran one episode, so less than the whole CPU time
+    assert 0.3 < out["workers_2_cpu_bound_ratio"] < 0.75

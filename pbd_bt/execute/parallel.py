@@ -79,11 +79,13 @@ def run_record(rep: Any, seed: int, robot: str | None = None) -> dict[str, Any]:
 
 
 def run_episode(ep: Episode) -> dict[str, Any]:
-    """Run one episode in this process; returns ``{"tree": name, "record": per-seed record}``
+    """Run one episode in this process; returns ``{"tree": name, "robot": name, "record":
+    per-seed record, "pid": worker process, "cpu_s": CPU seconds the episode took in it}``
     (and writes the report to ``ep.report_path`` when given, the status picture beside it).
     The unit of every executor."""
     from pbd_bt.execute.sim.runner import run_tree_in_sim
 
+    cpu0 = time.process_time()
     kwargs = dict(ep.options)
     if ep.robot is not None:
         import inspect
@@ -103,7 +105,8 @@ def run_episode(ep: Episode) -> dict[str, Any]:
         from pbd_bt.view.picture import write_beside
 
         write_beside(rep.to_json(), ep.report_path)  # the tree with final statuses and counts
-    return {"tree": rep.tree, "robot": getattr(rep, "robot", ep.robot), "record": run_record(rep, ep.seed, ep.robot)}
+    return {"tree": rep.tree, "robot": getattr(rep, "robot", ep.robot), "record": run_record(rep, ep.seed, ep.robot),
+            "pid": os.getpid(), "cpu_s": time.process_time() - cpu0}
 
 
 # ----------------------------------------------------------------------------------------------
@@ -460,13 +463,26 @@ def bench_parallel(quick: bool = False, workers: Sequence[int] | None = None, *,
     seeds = list(seeds) if seeds is not None else list(range(4 if quick else 12))
     out: dict[str, Any] = {"episodes": len(seeds), "cpus": n_cpu}
     base = None
+    serial_cpu = None
+    eps = [Episode(tree=tree, scene=scene, seed=int(s)) for s in seeds]
+    # one untimed episode first: the serial count and the forked workers all start warm (a
+    # worker forked from a cold parent pays this once, like the parent's first episode)
+    run_episode(eps[0])
     for w in counts:
         t0 = time.perf_counter()
-        ev = evaluate(tree, scene, seeds, jobs=w)
+        results = run_episodes(eps, jobs=w)
         wall = time.perf_counter() - t0
-        runs = deterministic_runs(ev.runs)
+        runs = deterministic_runs([r["record"] for r in results])
         base = base or runs
+        per_worker: dict[int, float] = {}
+        for r in results:
+            per_worker[r["pid"]] = per_worker.get(r["pid"], 0.0) + r["cpu_s"]
+        serial_cpu = serial_cpu or sum(per_worker.values())
         out[f"workers_{w}_episodes_per_min"] = round(60.0 * len(seeds) / wall, 1)
         out[f"workers_{w}_wall_s"] = round(wall, 2)
         out[f"workers_{w}_same_results"] = runs == base
+        # the busiest worker's CPU seconds over the first count's total: the wall-time ratio the
+        # pool reaches on free cores (wall times on a shared machine depend on the other load)
+        out[f"workers_{w}_cpu_s"] = round(sum(per_worker.values()), 2)
+        out[f"workers_{w}_cpu_bound_ratio"] = round(max(per_worker.values()) / serial_cpu, 3)
     return out
