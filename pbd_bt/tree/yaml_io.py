@@ -101,20 +101,26 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
     scalar_ev, map_ev, seq_ev = yaml.ScalarEvent, yaml.MappingStartEvent, yaml.SequenceStartEvent
     map_end, seq_end = yaml.MappingEndEvent, yaml.SequenceEndEvent
     limit = 3 * MAX_DEPTH
-    # frames: [YNode, its container, is a mapping, pending key (or _NOKEY / _BADKEY), key line]
-    stack: list[list[Any]] = []
+    nokey, badkey = _NOKEY, _BADKEY
+    # The open collection is held in locals (the hot path: a scalar in a mapping or a list):
+    # its YNode, container, whether it is a mapping, the pending key (or _NOKEY / _BADKEY) and
+    # its line, and whether the collection is itself a (rejected) mapping key. ``stack`` saves
+    # the enclosing ones; ``depth`` counts the open collections.
+    current: YNode | None = None
+    container: Any = None
+    in_map = False
+    pending: Any = nokey
+    key_line = 0
+    as_key = False
+    stack: list[tuple[Any, ...]] = []
+    depth = 0
     root: YNode | None = None
     docs = 0
-    nokey, badkey = _NOKEY, _BADKEY
     # A tree file repeats the same few plain scalars (keys, names, numbers): each distinct one
     # is typed once per document.
     typed: dict[str, Any] = {}
     typed_get = typed.get
     plain_scalar = _plain_scalar
-    # The innermost frame, unpacked (the hot path: a scalar in a mapping or a list).
-    frame: list[Any] | None = None
-    container: Any = None
-    in_map = False
     try:
         get = loader.get_event
         while True:
@@ -129,54 +135,49 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                     value = typed.setdefault(value, plain_scalar(value)) if known is nokey else known
                 line = event.start_mark.line + 1
                 if in_map:
-                    key = frame[3]  # type: ignore[index]
-                    if key is nokey:  # a mapping key
+                    if pending is nokey:  # a mapping key
                         if value.__class__ is str:
-                            frame[3], frame[4] = value, line  # type: ignore[index]
+                            pending, key_line = value, line
                         else:
                             problems.error(None, f"mapping key {value!r} is not a string "
                                                  f"(quote it)", line=line)
-                            frame[3], frame[4] = badkey, line  # type: ignore[index]
+                            pending, key_line = badkey, line
                         continue
-                    if key is not badkey:
-                        if key in container:
-                            problems.error(None, f"duplicate key {key!r} (first at line "
-                                                 f"{container[key][0]})", line=frame[4])  # type: ignore[index]
+                    if pending is not badkey:
+                        if pending in container:
+                            problems.error(None, f"duplicate key {pending!r} (first at line "
+                                                 f"{container[pending][0]})", line=key_line)
                         else:
-                            container[key] = (frame[4], YNode("scalar", value, line))  # type: ignore[index]
-                    frame[3] = nokey  # type: ignore[index]
+                            container[pending] = (key_line, YNode("scalar", value, line))
+                    pending = nokey
                     continue
-                if frame is not None:
+                if current is not None:
                     container.append(YNode("scalar", value, line))
                     continue
                 node = YNode("scalar", value, line)
             elif etype is map_ev or etype is seq_ev:
                 if event.anchor is not None or event.tag is not None:
                     _check_event(event)
-                if len(stack) >= limit:
+                if depth >= limit:
                     raise _Rejected("nesting too deep", event.start_mark)
                 is_map = etype is map_ev
                 items: Any = {} if is_map else []
                 node = YNode("map" if is_map else "seq", items, event.start_mark.line + 1)
-                if in_map and frame[3] is nokey:  # type: ignore[index]  # a collection as a key
+                rejected_key = in_map and pending is nokey
+                if rejected_key:  # a collection as a mapping key
                     problems.error(None, "mapping keys must be plain strings", line=node.line)
-                    frame[3], frame[4] = badkey, node.line  # type: ignore[index]
-                    frame = [node, items, is_map, nokey, 0, True]
-                else:
-                    frame = [node, items, is_map, nokey, 0]
-                stack.append(frame)
-                container, in_map = items, is_map
+                    pending, key_line = badkey, node.line
+                stack.append((current, container, in_map, pending, key_line, as_key))
+                current, container, in_map, pending, key_line, as_key = \
+                    node, items, is_map, nokey, 0, rejected_key
+                depth += 1
                 continue
             elif etype is map_end or etype is seq_end:
-                done = stack.pop()
-                if stack:
-                    frame = stack[-1]
-                    container, in_map = frame[1], frame[2]
-                else:
-                    frame, container, in_map = None, None, False
-                if len(done) > 5:  # it was a (rejected) key: the value comes next
+                node, was_key = current, as_key  # type: ignore[assignment]
+                current, container, in_map, pending, key_line, as_key = stack.pop()
+                depth -= 1
+                if was_key:  # it was a (rejected) key: the value comes next
                     continue
-                node = done[0]
             elif event is None:
                 break
             elif etype is yaml.AliasEvent:
@@ -190,20 +191,18 @@ def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
                 continue
             else:
                 continue
-            if frame is None:
+            if current is None:
                 root = node
-                continue
-            if not in_map:
+            elif not in_map:
                 container.append(node)
-                continue
-            key = frame[3]
-            if key is not badkey:
-                if key in container:
-                    problems.error(None, f"duplicate key {key!r} (first at line "
-                                         f"{container[key][0]})", line=frame[4])
-                else:
-                    container[key] = (frame[4], node)
-            frame[3] = nokey
+            else:
+                if pending is not badkey:
+                    if pending in container:
+                        problems.error(None, f"duplicate key {pending!r} (first at line "
+                                             f"{container[pending][0]})", line=key_line)
+                    else:
+                        container[pending] = (key_line, node)
+                pending = nokey
     finally:
         loader.dispose()
     return root
