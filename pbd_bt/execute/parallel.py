@@ -113,10 +113,24 @@ def run_episode(ep: Episode) -> dict[str, Any]:
 # executors
 
 
+#: what an episode imports on first use (simulator, planner, time-optimal timing, re-grounding):
+#: imported once in the parent, forked workers start warm instead of paying ~2 CPU s each
+_PRELOAD = ("pbd_bt.execute.sim.runner", "pbd_bt.execute.sim.world", "pbd_bt.execute.sim.env",
+            "pbd_bt.execute.sim.planner", "pbd_bt.execute.sim.jobs", "pbd_bt.execute.sim.robots",
+            "pbd_bt.tree.reground", "pbd_bt.view.picture", "sapien", "mplib", "toppra")
+
+
 def _preload() -> None:
-    """Import the simulator once in the parent so forked workers start warm."""
-    import pbd_bt.execute.sim.runner  # noqa: F401
-    import pbd_bt.execute.sim.world  # noqa: F401
+    """Import the simulator and load the plugin registries once in the parent (fork start)."""
+    import importlib
+
+    for name in _PRELOAD:
+        importlib.import_module(name)
+    from pbd_bt.execute.sim.jobs.registry import sim_job_registry
+    from pbd_bt.skill.registry import default_registry
+
+    default_registry()
+    sim_job_registry().ensure_plugins()
 
 
 #: math-library thread pools of a worker: one thread, so N workers use N cores, not N x cores
