@@ -416,9 +416,12 @@ class YamlReader:
                                  f"{', '.join(keys)}; got a {y.kind}")
             return None
         entries = y.value
-        self.mark(path, entries)
-        kind_set = self._kind_set
-        found = [k for k in entries if k in kind_set]
+        lines, prefix, kind_set = problems.lines, path + ".", self._kind_set
+        found = []
+        for key, (key_line, _) in entries.items():  # self.mark(path, entries), and the kind
+            lines[prefix + key] = key_line
+            if key in kind_set:
+                found.append(key)
         if len(found) > 1:
             found = [k for k in keys if k in entries]  # named in the registry's order
         if not found:
@@ -440,14 +443,17 @@ class YamlReader:
             if key not in allowed[1]:
                 problems.error(None, f"unknown key {key!r} in a {kind.key} node "
                                      f"(allowed: {', '.join(allowed[0])})", line=key_line)
-        if "name" not in entries:
+        named = entries.get("name")
+        name: Any = None
+        if named is None:
             problems.error(path, f"{kind.key} node without a name")
-            name: Any = None
+        elif named[1].kind != "scalar":  # as opt_scalar reports it
+            problems.error(None, f"name must be a plain value, not a {named[1].kind}",
+                           line=named[1].line)
         else:
-            name = self.opt_scalar(entries, "name")
+            name = named[1].value
             if name is None:  # "name:" with no value
                 problems.error(f"{path}.name", f"{kind.key} node without a name (empty name)")
-            name = None if name is self.MISSING else name
         for option in kind.options:
             if option.required and option.key not in entries:
                 problems.error(path, f"{kind.key} node {name!r} needs {option.key!r}")
@@ -466,7 +472,7 @@ class YamlReader:
         for key, (_, value) in y.value.items():
             if key not in _PROVENANCE_SET:
                 continue
-            if value.kind == "scalar":  # the common case, as plain() reads it
+            if value.kind == "scalar" and key != "substitutions":  # as plain() reads it
                 values[key] = value.value
                 continue
             if key == "substitutions":
