@@ -224,6 +224,7 @@ class ObjectDiscovery:
         self.rows = 0
         self._hist: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # row -> [(box, hist)]
         self._frames: dict[int, tuple[np.ndarray, np.ndarray, tuple[int, int]]] = {}
+        self._pending: tuple | None = None  # the row look() saw, until add_detections()
         self.timing = {"motion": 0.0, "proposals": 0.0, "track": 0.0}
         self._k3 = np.ones((3, 3), np.uint8)
         self._k9 = np.ones((9, 9), np.uint8)
@@ -422,7 +423,13 @@ class ObjectDiscovery:
     def update(self, row: int, frame: np.ndarray, hands: Sequence[HandCandidate],
                detections: Detections | None = None) -> None:
         """One frame (BGR, the full frame), its hand candidates (frame px) and, on rows where the
-        detector ran, its detections (any class, frame px)."""
+        detector ran, its detections (any class, frame px): :meth:`look` then :meth:`add_detections`."""
+        self.look(row, frame, hands)
+        self.add_detections(row, detections)
+
+    def look(self, row: int, frame: np.ndarray, hands: Sequence[HandCandidate]) -> None:
+        """The frame's own evidence (motion, proposals): needs no detections, so video observation
+        runs it while the detector works on the same frame in its thread."""
         import time
         cv2, cfg = self.cv2, self.cfg
         self.rows = max(self.rows, row + 1)
@@ -441,6 +448,17 @@ class ObjectDiscovery:
         if "proposals" in cfg.sources and self.localizer is not None and row % cfg.propose_every == 0:
             cands += [("proposals", k, b, s) for k, b, s in self._proposals(frame, full)]
         self.timing["proposals"] += time.perf_counter() - t0
+        self._pending = (row, small, full, hand, arm, cands)
+
+    def add_detections(self, row: int, detections: Detections | None) -> None:
+        """Finish the row :meth:`look` saw: the detector's boxes (None: it did not run), the
+        candidate checks, tracking."""
+        import time
+        cfg = self.cfg
+        if self._pending is None or self._pending[0] != row:
+            raise ValueError(f"add_detections({row}) without look({row}) first")
+        _, small, full, hand, arm, cands = self._pending
+        self._pending = None
         t0 = time.perf_counter()
         if "detector" in cfg.sources and detections is not None:
             for i in range(len(detections)):

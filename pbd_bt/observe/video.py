@@ -285,6 +285,11 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
             if cands:
                 n_hand_frames += 1
             candidates.append(cands)
+            if disc is not None:
+                # the frame's own evidence while the detector still works on it in its thread
+                t0 = time.perf_counter()
+                disc.look(row, frame, cands)
+                timing["discovery"] += time.perf_counter() - t0
             d = None
             if fut is not None:
                 d, dt = fut.result()
@@ -302,7 +307,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
                                foreign=d.select(other) if classifier else None)
             if disc is not None:
                 t0 = time.perf_counter()
-                disc.update(row, frame, cands, d if classifier else None)
+                disc.add_detections(row, d if classifier else None)
                 if d is not None and classifier and len(d):
                     # boxes that may name a discovered object (bounded: strong boxes only)
                     raw_named[row] = d.select(np.nonzero(d.scores >= disc.cfg.name_min_score)[0])
