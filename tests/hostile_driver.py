@@ -24,6 +24,20 @@ class CaseTimeout(BaseException):
     pass
 
 
+def _peak_rss_mb() -> float:
+    """This process's own peak resident set (VmHWM). Not ``getrusage().ru_maxrss``: Linux carries
+    the high-water mark of the pre-exec image across fork + exec, so a driver started from a large
+    pytest process would report the parent's size."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def _alarm(signum, frame):
     raise CaseTimeout()
 
@@ -57,7 +71,7 @@ def main() -> int:
         results[case["id"]] = {
             "rc": rc, "stdout": out.getvalue()[-4000:], "stderr": err.getvalue()[-4000:],
             "seconds": time.perf_counter() - t0, "traceback": tb,
-            "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "maxrss_mb": _peak_rss_mb(),
         }
     os.chdir(home)
     with open(sys.argv[2], "w") as f:
