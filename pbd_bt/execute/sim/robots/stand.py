@@ -51,6 +51,8 @@ ENOUGH_FEASIBLE = 5
 #: Most stands one job tries (a job that finds no IK / path from one stand before moving the
 #: arm is run again from the next best).
 MAX_STANDS = 3
+#: Shortest drive leg (m, rad) that is timed and driven.
+MIN_LEG = 1e-3
 #: Stands this close (m) to one a job failed from count as failed too.
 REJECT_RADIUS = 0.2
 
@@ -386,7 +388,9 @@ class StandPlanner:
         t0 = env.time
         optimum = 0.0
         for qa, qb in zip(pts[:-1], pts[1:]):
-            if np.max(np.abs(qb - qa)) < 1e-6:
+            if np.max(np.abs(qb - qa)) < MIN_LEG:
+                # a leg of a millimetre or less: TOPP-RA cannot time it (uncontrollable at its
+                # start); the base drives hold the end target below anyway
                 continue
             tp = job.timed_plan(time_parametrize, np.array([qa, qb]), lim)
             optimum += tp.optimum
