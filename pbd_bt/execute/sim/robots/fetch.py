@@ -160,7 +160,7 @@ def fetch() -> RobotDescription:
         base=BaseSpec(Mount.MOBILE, joints=BASE_JOINTS, floor_z=FLOOR_Z, footprint_radius=0.3, reach=1.05,
                       # base centre 0.12-0.30 m from the table edge: the base (0.36 m high) rolls
                       # under the table top, the torso stays clear of its edge
-                      standoff=(0.14, 0.22, 0.30), vel=(0.4, 0.8), acc=(0.3, 0.6),
+                      standoff=(0.14, 0.22, 0.30), vel=(0.6, 1.0), acc=(0.5, 0.8),
                       gains=DriveGains(2.0e5, 2.0e4, 1.0e5)),
         head=HeadSpec(("head_pan_joint", "head_tilt_joint"), "head_tilt_link", DriveGains(200.0, 20.0, 20.0)),
         # stiffer than the Panda's (4e3): the Fetch carries its heavier links and the load further out
