@@ -147,3 +147,11 @@ def test_api_errors_are_clear(tmp_path):
     pb.save_tree(tree, tmp_path / "w.xml")  # by suffix: BT.CPP XML
     assert (tmp_path / "w.xml").read_text().lstrip().startswith("<")
     assert pb.load_tree(tmp_path / "w.xml").name == tree.name
+
+
+def test_the_readme_shows_the_tested_example():
+    """The README's Python block is the example that test_the_readme_example_runs executes."""
+    readme = (REPO / "README.md").read_text()
+    m = re.search(r"### Python\n\n```python\n(.*?)```", readme, re.S)
+    assert m, "no Python example in the README"
+    assert m.group(1) == _example()
