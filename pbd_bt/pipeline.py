@@ -141,17 +141,9 @@ def load_actions(path: str | Path) -> ActionSequence:
 def resolve_scene(scene: str | Path) -> Path:
     """A scene file: ``scene`` as a path if it exists, else a name in the bundled ``sim_scenes/``
     (``"plant_watering"`` or ``"plant_watering.yaml"``)."""
-    p = Path(scene)
-    if p.is_file():
-        return p
-    from pbd_bt.resources import data_dir
+    from pbd_bt.resources import scene_file
 
-    folder = data_dir("sim_scenes")
-    for cand in (folder / p.name, folder / f"{p.name}.yaml"):
-        if cand.is_file():
-            return cand
-    raise InputError("no such scene file (nor a scene of that name in sim_scenes/)", path=str(scene),
-                     expected=f"a scene file or one of {sorted(x.stem for x in folder.glob('*.yaml'))}")
+    return scene_file(scene)
 
 
 def compile_actions(seq: ActionSequence | str | Path, *, scene: str | Path | Mapping[str, str] | None = None,

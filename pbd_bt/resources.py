@@ -26,3 +26,19 @@ def data_dir(name: str) -> Path:
 def package_data(name: str) -> Path:
     """A file shipped inside ``pbd_bt/data/``."""
     return Path(__file__).resolve().parent / "data" / name
+
+
+def scene_file(scene: "str | Path") -> Path:
+    """A scene file: ``scene`` as a path if it exists, else a name in the bundled ``sim_scenes/``
+    (``"plant_watering"`` or ``"plant_watering.yaml"``). Raises :class:`pbd_bt.errors.InputError`."""
+    from pbd_bt.errors import InputError
+
+    p = Path(scene)
+    if p.is_file():
+        return p
+    folder = data_dir("sim_scenes")
+    for cand in (folder / p.name, folder / f"{p.name}.yaml"):
+        if cand.is_file():
+            return cand
+    raise InputError("no such scene file (nor a scene of that name in sim_scenes/)", path=str(scene),
+                     expected=f"a scene file or one of {sorted(x.stem for x in folder.glob('*.yaml'))}")

@@ -14,12 +14,12 @@ time :func:`default_registry` is asked for; a plugin that fails to import raises
 from __future__ import annotations
 
 import inspect
-import threading
 from importlib import metadata
 from typing import Any, Callable, Iterable, Iterator, TypeVar
 
 from pbd_bt.errors import PbdBtError
 
+from pbd_bt.plugins import LoadsPluginsOnce
 from pbd_bt.skill.base import Skill
 
 ENTRY_POINT_GROUP = "pbd_bt.skills"
@@ -43,14 +43,13 @@ class PluginError(PbdBtError):
     """A ``pbd_bt.skills`` entry point that cannot be loaded."""
 
 
-class SkillRegistry:
+class SkillRegistry(LoadsPluginsOnce):
     """Name -> Skill class. Thread-safe registration; lookup order is registration order."""
 
     def __init__(self) -> None:
         self._skills: dict[str, type[Skill]] = {}
         self._origins: dict[str, str] = {}
-        self._lock = threading.RLock()
-        self._plugins_loaded = False
+        self._init_plugin_state()
 
     # --- registration ----------------------------------------------------------------------------
     def register(self, cls: type[Skill], name: str | None = None, *, override: bool = False,
@@ -152,16 +151,6 @@ class SkillRegistry:
                               f"points at {obj!r}, which is neither a module nor a Skill subclass")
         return [n for n in self._skills if n not in before]
 
-    def ensure_plugins(self) -> None:
-        """Run :meth:`load_plugins` once."""
-        with self._lock:
-            if not self._plugins_loaded:
-                self._plugins_loaded = True
-                try:
-                    self.load_plugins()
-                except BaseException:
-                    self._plugins_loaded = False
-                    raise
 
     # --- manifest --------------------------------------------------------------------------------
     def manifest(self) -> dict[str, Any]:

@@ -44,12 +44,12 @@ import enum
 import importlib
 import inspect
 import math
-import threading
 from dataclasses import dataclass, replace
 from importlib import metadata
 from typing import Any, Callable, ClassVar, Iterable, Iterator, TypeVar
 
 from pbd_bt.errors import PbdBtError
+from pbd_bt.plugins import LoadsPluginsOnce
 
 ENTRY_POINT_GROUP = "pbd_bt.node_kinds"
 BUILTIN_MODULE = "pbd_bt.tree.builtin_kinds"
@@ -351,7 +351,7 @@ def _a(tp: type) -> str:
     return {int: "an integer", float: "a number", str: "a string"}.get(tp, tp.__name__)
 
 
-class KindRegistry:
+class KindRegistry(LoadsPluginsOnce):
     """Kind key -> NodeKind instance, with lookups by node, by node type and by XML tag."""
 
     def __init__(self) -> None:
@@ -359,8 +359,7 @@ class KindRegistry:
         self._by_type: dict[type, NodeKind] = {}
         self._by_tag: dict[str, NodeKind] = {}
         self._origins: dict[str, str] = {}
-        self._lock = threading.RLock()
-        self._plugins_loaded = False
+        self._init_plugin_state()
 
     def register(self, cls: type[NodeKind], *, override: bool = False,
                  origin: str | None = None) -> type[NodeKind]:
@@ -472,15 +471,6 @@ class KindRegistry:
                                         f"neither a module nor a NodeKind subclass")
         return [k for k in self._kinds if k not in before]
 
-    def ensure_plugins(self) -> None:
-        with self._lock:
-            if not self._plugins_loaded:
-                self._plugins_loaded = True
-                try:
-                    self.load_plugins()
-                except BaseException:
-                    self._plugins_loaded = False
-                    raise
 
 
 def _qualname(cls: type) -> str:

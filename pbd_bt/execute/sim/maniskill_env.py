@@ -72,17 +72,15 @@ DROP_Z = 0.002
 
 
 def resolve_scene(scene: str | Path) -> Path:
-    """A scene file path: as given if it exists, else a file or name in the project's sim_scenes/."""
-    p = Path(scene)
-    if p.is_file():
-        return p
-    from pbd_bt.resources import data_dir
+    """A scene file path: as given if it exists, else a file or name in the project's sim_scenes/.
+    Raises FileNotFoundError (gym.make's callers expect it)."""
+    from pbd_bt.errors import InputError
+    from pbd_bt.resources import scene_file
 
-    folder = data_dir("sim_scenes")
-    for cand in (folder / p.name, folder / f"{p.name}.yaml"):
-        if cand.is_file():
-            return cand
-    raise FileNotFoundError(f"no scene file {scene!r} (nor in {folder})")
+    try:
+        return scene_file(scene)
+    except InputError as exc:
+        raise FileNotFoundError(f"no scene file {str(scene)!r}: {exc}") from exc
 
 
 def _default_render_backend() -> str:

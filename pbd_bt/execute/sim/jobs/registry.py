@@ -17,11 +17,11 @@ Discovery runs once, on the first lookup; an entry point that fails to import ra
 from __future__ import annotations
 
 import inspect
-import threading
 from importlib import metadata
 from typing import Any, Callable, Iterable, TypeVar
 
 from pbd_bt.errors import PbdBtError
+from pbd_bt.plugins import LoadsPluginsOnce
 
 ENTRY_POINT_GROUP = "pbd_bt.sim_jobs"
 
@@ -41,14 +41,13 @@ def _is_job_class(obj: Any) -> bool:
     return inspect.isclass(obj) and issubclass(obj, SimJob) and obj is not SimJob
 
 
-class SimJobRegistry:
+class SimJobRegistry(LoadsPluginsOnce):
     """Skill name -> SimJob class; thread-safe; entry points discovered on the first lookup."""
 
     def __init__(self) -> None:
         self._jobs: dict[str, type] = {}
         self._origins: dict[str, str] = {}
-        self._lock = threading.RLock()
-        self._plugins_loaded = False
+        self._init_plugin_state()
 
     def register(self, cls: type, name: str, *, override: bool = False, origin: str | None = None) -> type:
         """Register ``cls`` as the sim job of skill ``name``; sets ``cls.skill = name``."""
@@ -109,16 +108,6 @@ class SimJobRegistry:
                                     f"{obj!r}, which is neither a module nor a SimJob subclass")
         return [n for n in self._jobs if n not in before]
 
-    def ensure_plugins(self) -> None:
-        """Run :meth:`load_plugins` once."""
-        with self._lock:
-            if not self._plugins_loaded:
-                self._plugins_loaded = True
-                try:
-                    self.load_plugins()
-                except BaseException:
-                    self._plugins_loaded = False
-                    raise
 
 
 _DEFAULT = SimJobRegistry()
