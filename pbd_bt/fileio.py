@@ -257,5 +257,6 @@ def read_json(path: str | os.PathLike, what: str = "file", expected: str | None 
     """Parse a JSON file through the reading layer (:func:`pbd_bt.reading.read_json`): a missing,
     empty, binary, oversized, too deeply nested or malformed file is an :class:`InputError`
     naming the file (and the line of a syntax error)."""
-    from pbd_bt.reading import read_json as _read
-    return _read(path, what=what, expected=expected)
+    from pbd_bt import reading
+
+    return reading.read_json(path, what=what, expected=expected)

@@ -115,7 +115,7 @@ def recognise(demo: Demonstration | str | Path, *, params: Params | str | Path |
     import dataclasses
 
     from pbd_bt.recognise.params import Params
-    from pbd_bt.recognise.recogniser import recognise as _recognise
+    from pbd_bt.recognise import recogniser
 
     source = None
     if isinstance(demo, (str, Path)):
@@ -123,15 +123,15 @@ def recognise(demo: Demonstration | str | Path, *, params: Params | str | Path |
         demo = load_demo(demo)
     if params is None or isinstance(params, (str, Path)):
         params = Params.load(params)
-    seq = _recognise(demo, ontology, params, action_files=action_files, grammar=grammar).sequence
+    seq = recogniser.recognise(demo, ontology, params, action_files=action_files, grammar=grammar).sequence
     return dataclasses.replace(seq, source=source) if source else seq
 
 
 def load_actions(path: str | Path) -> ActionSequence:
     """Read an ``*.actions.json`` file (``pbd_bt.actions/1``)."""
-    from pbd_bt.recognise.action_defs import load_actions as _load
+    from pbd_bt.recognise import action_defs
 
-    return _load(path)
+    return action_defs.load_actions(path)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -170,7 +170,7 @@ def compile_actions(seq: ActionSequence | str | Path, *, scene: str | Path | Map
     Raises:
         pbd_bt.tree.compile.CompileError: no actions, an action without a skill, grounding failed.
     """
-    from pbd_bt.tree.compile import compile_actions as _compile
+    import pbd_bt.tree.compile as compiler
 
     if isinstance(seq, (str, Path)):
         seq = load_actions(seq)
@@ -188,7 +188,7 @@ def compile_actions(seq: ActionSequence | str | Path, *, scene: str | Path | Map
         from pbd_bt.knowledge.ontology import Ontology
 
         ontology = Ontology.load()
-    return _compile(seq, scene_objects=scene_objects, ontology=ontology, overrides=overrides, name=name,
+    return compiler.compile_actions(seq, scene_objects=scene_objects, ontology=ontology, overrides=overrides, name=name,
                     retries=retries, scene=scene_name, recovery=recovery).spec
 
 
@@ -211,9 +211,9 @@ def save_tree(spec: TreeSpec, path: str | Path) -> None:
 
         save_xml(spec, path)
         return
-    from pbd_bt.tree import save_tree as _save
+    from pbd_bt import tree
 
-    _save(spec, path)
+    tree.save_tree(spec, path)
 
 
 # ----------------------------------------------------------------------------------------------

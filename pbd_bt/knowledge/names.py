@@ -215,13 +215,14 @@ class NameMapper:
         return NameMapping(raw, GENERIC_CLASS, "generic", (), _GENERIC, note)
 
     def _ontology_via(self, name: str, cls: str) -> tuple[str, float]:
-        from pbd_bt.knowledge.ontology import norm_name as _norm  # noqa: N813
-        k = _norm(name)
+        from pbd_bt.knowledge.ontology import norm_name
+
+        k = norm_name(name)
         m = _INSTANCE_NUM.match(name)
-        kb = _norm(m.group("base")) if m else k
-        if kb == _norm(cls) or k == _norm(cls):
+        kb = norm_name(m.group("base")) if m else k
+        if kb == norm_name(cls) or k == norm_name(cls):
             return "class", 1.0
-        syn = {_norm(s) for s in self.onto.synonyms(cls)} | {_norm(self.onto.label(cls))}
+        syn = {norm_name(s) for s in self.onto.synonyms(cls)} | {norm_name(self.onto.label(cls))}
         if k in syn or kb in syn:
             return "label", 1.0
         direct = self.onto.lookup(name) == cls or (m is not None and self.onto.lookup(m.group("base")) == cls)
