@@ -40,7 +40,6 @@ This module asks the ontology only through :mod:`pbd_bt.knowledge.ontology`.
 from __future__ import annotations
 
 import difflib
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -278,32 +277,20 @@ def load_scene_objects(path: str | Path) -> dict[str, str]:
 
 
 def _load_json(text: str, where: str) -> tuple[Any, dict[tuple[Any, ...], int]]:
-    """JSON with JSON's own error positions; value lines from the YAML reader when it can parse it."""
-    def no_dupes(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-        d: dict[str, Any] = {}
-        for k, v in pairs:
-            if k in d:
-                raise ValueError(f"duplicate key {k!r}")
-            d[k] = v
-        return d
+    """JSON through the reading layer (depth, finite numbers, integer sizes, duplicate keys);
+    value lines from the YAML reader when it can parse it."""
+    from pbd_bt.reading import parse_json
 
     try:
-        data = json.loads(text, object_pairs_hook=no_dupes)
-    except RecursionError:  # "[" x 100000: the reading layer's depth limit says so
-        raise GroundingError("JSON nested too deeply", path=where, line=1) from None
-    except json.JSONDecodeError as e:
-        raise GroundingError(f"invalid JSON: {e.msg} at column {e.colno}", path=where, line=e.lineno) from None
-    except ValueError as e:  # duplicate key: find its line through the YAML reader below
-        try:
-            load_yaml(text, where)
-        except InputError as ye:
-            raise GroundingError(ye.bare_message, path=where, line=ye.line) from None
-        raise GroundingError(str(e), path=where) from None
-    from pbd_bt.reading import parse_json
-    try:  # the reading layer's bounds: depth, finite numbers, integer sizes
-        parse_json(text, where)
+        data = parse_json(text, where)
     except InputError as e:
-        raise GroundingError(e.bare_message, path=where, line=e.line, expected=e.expected) from None
+        line = e.line
+        if line is None and "duplicate key" in e.bare_message:
+            try:  # the JSON parser does not say where: the YAML reader does
+                load_yaml(text, where)
+            except InputError as ye:
+                line = ye.line
+        raise GroundingError(e.bare_message, path=where, line=line, expected=e.expected) from None
     try:
         _, lines = load_yaml(text, where)
     except InputError:  # valid JSON that YAML 1.1 reads differently: lose the lines, keep the data
