@@ -389,16 +389,7 @@ class TreeValidator:
             if port.output:
                 outputs.append(bb_key)
                 continue
-            if bb_key in blackboard:
-                ok, _, message = port.check(blackboard[bb_key])
-                if not ok:
-                    self.error(origin, f"{node.skill} {node.name!r}: port {key} reads "
-                                       f"blackboard {bb_key!r}: {message}")
-            elif bb_key not in written:
-                self.error(origin, f"{node.skill} {node.name!r}: port {key} reads {{{bb_key}}}, "
-                                   f"which nothing sets before it (give it an initial value "
-                                   f"under blackboard: or write it with an output port of an "
-                                   f"earlier leaf)")
+            self._check_read(origin, node, key, port, bb_key, blackboard, written)
         written.update(outputs)
         if changed:
             self.check_declared_objects(cls, params, path, node, origins)
@@ -429,18 +420,23 @@ class TreeValidator:
             if port.output:
                 outputs.append(bb_key)
                 continue
-            if bb_key in blackboard:
-                ok, _, message = port.check(blackboard[bb_key])
-                if not ok:
-                    self.error(f"{path}.params.{key}", f"{node.skill} {node.name!r}: port {key} "
-                                                       f"reads blackboard {bb_key!r}: {message}")
-            elif bb_key not in written:
-                self.error(f"{path}.params.{key}", f"{node.skill} {node.name!r}: port {key} reads "
-                                                   f"{{{bb_key}}}, which nothing sets before it "
-                                                   f"(give it an initial value under blackboard: "
-                                                   f"or write it with an output port of an "
-                                                   f"earlier leaf)")
+            self._check_read(f"{path}.params.{key}", node, key, port, bb_key, blackboard, written)
         written.update(outputs)
+
+    def _check_read(self, where: str, node: SkillNode, key: str, port: Any, bb_key: str,
+                    blackboard: Mapping[str, Any], written: set[str]) -> None:
+        """An input port reading ``{bb_key}``: the initial value must fit the port, or an earlier
+        leaf's output port must write it."""
+        if bb_key in blackboard:
+            ok, _, message = port.check(blackboard[bb_key])
+            if not ok:
+                self.error(where, f"{node.skill} {node.name!r}: port {key} reads "
+                                  f"blackboard {bb_key!r}: {message}")
+        elif bb_key not in written:
+            self.error(where, f"{node.skill} {node.name!r}: port {key} reads {{{bb_key}}}, "
+                              f"which nothing sets before it (give it an initial value "
+                              f"under blackboard: or write it with an output port of an "
+                              f"earlier leaf)")
 
 
 def _walk(node: Any, path: str, depth: int = 0) -> Any:
