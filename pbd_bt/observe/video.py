@@ -42,7 +42,7 @@ import numpy as np
 
 from pbd_bt.observe.demonstration import Demonstration
 from pbd_bt.errors import InputError
-from pbd_bt.observe.backends import make_detector, make_hands, require
+from pbd_bt.observe.backends import cores, make_detector, make_hands, require
 from pbd_bt.observe.perception_config import PerceptionConfig
 from pbd_bt.observe.tracker import HandCandidate, IoUTracker, assign_hand_sides, table_from_objects
 
@@ -235,8 +235,10 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     elif detector is not None:
         det = detector
     else:
+        # the detector works in its own thread while the hand model (and discovery) run on the
+        # main one: by default it gets half the cores, so the two do not oversubscribe them
         det = make_detector(cfg.detector, classes=cfg.classes, layout=cfg.layout, conf=detector_conf(cfg),
-                            nms_iou=cfg.nms_iou, threads=cfg.threads)
+                            nms_iou=cfg.nms_iou, threads=cfg.threads or max(1, cores() // 2))
     keep, filter_desc = (lambda label: True), "none"
     classifier = det is not None and getattr(det, "name", "").startswith("onnx:")
     if classifier:
@@ -261,6 +263,9 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     from tqdm import tqdm
     bar = tqdm(total=total, unit="frame", desc=src.path.name, disable=None if progress else True, file=sys.stderr)
     t_start = time.perf_counter()
+    # CPU time of every thread of this process (hands, detector thread, discovery): robust to other
+    # load on shared cores, where the wall-clock rate is not
+    c_start = time.process_time()
     row = 0
     try:
         it = iter(src)
@@ -322,6 +327,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
             if b is not None and hasattr(b, "close"):
                 b.close()
     wall = time.perf_counter() - t_start
+    cpu = time.process_time() - c_start
     n = row
     if n == 0:
         raise InputError("no frames read", path=str(src.path), expected="at least one frame")
@@ -346,6 +352,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
         # the processing rate counts discovery's work after the last frame too
         timing["discovery"] += time.perf_counter() - t0
         wall += time.perf_counter() - t0
+        cpu = time.process_time() - c_start
     table = table_from_objects(objects, n_first=max(1, int(round(fps))))
     meta.update({
         "backends": {"hands": getattr(hb, "name", None), "pose": getattr(pose, "name", None) if pose else None,
@@ -360,6 +367,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
         "detector_frames": n_det_frames,
         "hand_sides": hstats,
         "processing_fps": round(n / wall, 2) if wall > 0 else None,
+        "processing_cpu_ms_per_frame": round(1000.0 * cpu / n, 2),
         "timing_s": {k: round(v, 3) for k, v in timing.items()},
         "config": cfg.to_meta(),
     })

@@ -35,6 +35,31 @@ PACKAGES = {
 }
 
 
+def cores() -> int:
+    """CPU cores this process may run on (its affinity where the OS says, else ``os.cpu_count()``)."""
+    import os
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def ort_options(threads: int | None = None) -> Any:
+    """onnxruntime session options for a few shared cores: ``threads`` intra-op threads (default
+    ``min(2, cores())``), one inter-op thread, warnings only, and **no spin-waiting**: by default
+    idle intra-op threads spin for work, which on 2 cores shared with the hand model (and other
+    processes) burnt more CPU than the models themselves (measured in ``pbd-bt bench observe``:
+    pipeline with discovery 113 -> 52 CPU-ms a frame, docs/open-world-video.md "Speed")."""
+    ort = require("onnxruntime")
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads or min(2, cores())
+    so.inter_op_num_threads = 1
+    so.log_severity_level = 3
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    so.add_session_config_entry("session.inter_op.allow_spinning", "0")
+    return so
+
+
 class MissingDependencyError(PbdBtError):
     """An optional perception package is not installed."""
 

@@ -5,19 +5,18 @@ Input: ``[1, 192, 192, 3]`` uint8 RGB, a plain resize (no letterbox, no normalis
 (post-processed inside the graph): boxes ``[1, 100, 4]`` as ``y1, x1, y2, x2`` in 0-1, classes
 (all 0), scores ``[1, 100]`` and a count. :class:`ObjectLocalizer` runs it on a *crop* (for
 discovery: a square about 2.5x a holding hand's size, centred on the hand) and returns the boxes
-in the frame's pixels. About 30-45 ms per call on 2 cores, so discovery calls it only near hands
-and only every few frames.
+in the frame's pixels. About 7 ms per call on one core (spin-waiting off), so discovery calls it
+only near hands and only every few frames.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from pbd_bt.errors import InputError
-from pbd_bt.observe.backends import require
+from pbd_bt.observe.backends import ort_options, require
 
 INPUT_SIZE = 192
 
@@ -35,9 +34,9 @@ class ObjectLocalizer:
         if not self.path.is_file():
             raise InputError("object localizer model not found", path=str(self.path),
                              expected="mobile_object_localizer_v1_192.onnx (see the models README)")
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads or min(2, os.cpu_count() or 1)
-        opts.inter_op_num_threads = 1
+        # one thread by default: a 192 px input gains little from a second one, and discovery runs
+        # it on the main thread while the detector works in its own
+        opts = ort_options(threads or 1)
         try:
             self.session = ort.InferenceSession(str(self.path), sess_options=opts,
                                                 providers=["CPUExecutionProvider"])

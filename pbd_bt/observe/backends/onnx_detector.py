@@ -26,7 +26,6 @@ letterboxed in the centre (pad 114). Class names: a class file (``classes=``), e
 from __future__ import annotations
 
 import ast
-import os
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -35,7 +34,7 @@ import numpy as np
 from pbd_bt.errors import InputError
 from pbd_bt.observe.detections import COCO80, check_class_count, load_class_names
 from pbd_bt.observe.tracker import Detections, nms
-from pbd_bt.observe.backends import require
+from pbd_bt.observe.backends import ort_options, require
 
 LAYOUTS = ("auto", "yolox", "yolov5", "yolov8", "end2end")
 STRIDES = (8, 16, 32)
@@ -95,10 +94,7 @@ class OnnxDetector:
             raise InputError(f"unknown detector layout {layout!r}", expected=" | ".join(LAYOUTS))
         if not self.path.is_file():
             raise InputError("detector model not found", path=str(self.path), expected="an ONNX model file")
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = threads or min(2, os.cpu_count() or 1)
-        so.inter_op_num_threads = 1
-        so.log_severity_level = 3
+        so = ort_options(threads)
         try:
             self.session = ort.InferenceSession(str(self.path), so, providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own Fail/InvalidGraph/... types
