@@ -152,6 +152,82 @@ def test_fetch_pours_from_its_stand(fetch_world):
     assert res.metrics["transfer_fraction"] >= 0.6
 
 
+def test_fetch_retried_pour_of_an_emptied_can_meets_its_goal_without_moving(fetch_world, monkeypatch):
+    w = fetch_world
+    if w.held_object() != "watering_can":
+        pytest.fail("the grasp and pour tests must run first (module order)")
+    n_init = w.initial_particles["watering_can"]
+    in_plant = w.state()["particles"]["watering_can"].get("plant", 0)
+    assert in_plant >= 0.6 * n_init  # the pour before emptied the can into the plant
+    drives, steps = w.stand.drives, w.env.steps
+    # Expect: a retry of that pour (as a tree's retry would start it) holds its goal: success, no motion
+    res = run_job(w, "pour", object="watering_can", target="plant")
+    assert res.status is JobStatus.SUCCESS, res.message
+    assert res.metrics["already_poured"] is True and res.metrics["particles_already_in_target"] == in_plant
+    assert res.metrics["motions"] == 0 and w.stand.drives == drives and w.env.steps == steps
+    assert "nothing poured again" in res.message
+    # Expect: an empty source whose particles do not meet the goal (here: a stricter threshold) fails typed
+    monkeypatch.setattr(w, "pour_threshold", 1.01)
+    res = run_job(w, "pour", object="watering_can", target="plant")
+    assert res.status is JobStatus.FAILURE and res.reason is FailureReason.PRECONDITION
+    assert "watering_can is empty" in res.message and res.metrics["motions"] == 0
+
+
+def test_fetch_drives_holding_the_can_upright_and_drives_are_not_manipulation_time(fetch_world):
+    from pbd_bt.execute.sim.jobs.base import CARRY_MAX_TILT, tilt_of
+
+    w = fetch_world
+    if w.held_object() != "watering_can":
+        pytest.fail("the grasp and pour tests must run first (module order)")
+    # The stand farthest from here: the route goes out to the ring and around the table.
+    here = np.asarray(w.env.base_pose.p[:2])
+    goal = max(w.stand.candidates(np.asarray(w.spec.table.center)),
+               key=lambda c: float(np.linalg.norm(np.asarray(c.p[:2]) - here)))
+    job = w.start("pour", {"object": "watering_can", "target": "plant"})  # the job the drive is for
+    r0, t0 = w.relocation_s, w.sim_time
+    tilts = [tilt_of(w.env.object_pose("watering_can").q) for _ in w.stand.drive(job, goal)]
+    job.cancel()
+    # Expect: the base got there, the held can stayed upright all the way (stow included)
+    assert np.linalg.norm(w.env.base_q()[:2] - np.asarray(goal.p[:2])) < 5e-3
+    assert max(tilts) <= CARRY_MAX_TILT + math.radians(5), math.degrees(max(tilts))
+    assert w.held_object() == "watering_can" and w.grasp_drift() < 0.02
+    # Expect: the whole relocation (stow and drive) is counted, and the timeouts' clock skips it
+    assert w.relocation_s - r0 == pytest.approx(w.sim_time - t0) and w.sim_time - t0 > 3.0
+    assert w.timeout_clock() == pytest.approx(w.sim_time - w.relocation_s)
+    assert job.manipulation_time() == pytest.approx(0.0, abs=1e-9)
+
+
+def test_timeouts_read_the_manipulation_clock():
+    import types
+
+    import py_trees
+
+    from pbd_bt.execute.sim.world import ManipulationClock, SimClock
+    from pbd_bt.tree import TickTimeout
+
+    S = py_trees.common.Status
+
+    def statuses(clock_cls):
+        w = types.SimpleNamespace(sim_time=0.0, relocation_s=0.0)
+        t = TickTimeout("limit", py_trees.behaviours.Running(name="work"), duration=5.0)
+        t.setup(clock=clock_cls(w))
+        out = []
+        # (simulated s, of which relocating): 8 s with a 6 s drive are 2 s of manipulation
+        for sim, reloc in ((0.0, 0.0), (8.0, 6.0), (10.9, 6.0), (11.1, 6.0)):
+            w.sim_time, w.relocation_s = sim, reloc
+            t.tick_once()
+            out.append(t.status)
+        return out
+
+    # Expect: on the manipulation clock the 5 s timeout fires only after 5 s of manipulation
+    assert statuses(ManipulationClock) == [S.RUNNING, S.RUNNING, S.RUNNING, S.FAILURE]
+    # Expect: the plain simulated clock fires at 8 s already (the drive's time eats the budget)
+    assert statuses(SimClock)[:2] == [S.RUNNING, S.FAILURE]
+    # Expect: a robot that never relocates reads the same time on both clocks
+    w = types.SimpleNamespace(sim_time=12.345, relocation_s=0.0)
+    assert ManipulationClock(w)() == SimClock(w)() == 12.345
+
+
 UNREACHABLE = """\
 format: pbd_bt.scene/1
 name: far_cup

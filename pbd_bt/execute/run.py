@@ -294,7 +294,8 @@ def run_tree(spec: Any, world: Any, *, max_ticks: int = 1000, clock: Any = None,
 
     The py_trees blackboard is cleared and seeded with ``spec.blackboard`` first (it is global
     process state). The clock: ``clock``, else ``world.clock`` if the world has one, else a fresh
-    :class:`~pbd_bt.tree.TickClock`; timeouts read it.
+    :class:`~pbd_bt.tree.TickClock`; timeouts read it (a world's own ``timeout_clock`` when it
+    has one and no ``clock`` was given: the simulator's excludes a mobile base's drives).
     """
     from pbd_bt.tree import TickClock, build_tree, seed_blackboard
 
@@ -304,8 +305,9 @@ def run_tree(spec: Any, world: Any, *, max_ticks: int = 1000, clock: Any = None,
     seed_blackboard(spec)
     if tree is None:
         tree = build_tree(spec, registry)
+    timeout_clock = clock or getattr(world, "timeout_clock", None)
     clock = clock or getattr(world, "clock", None) or TickClock()
-    tree.setup(world=world, clock=clock)
+    tree.setup(world=world, clock=timeout_clock or clock)
     res = tick_tree(tree, world, clock, max_ticks=max_ticks, time_limit=time_limit)
     state = world.state() if hasattr(world, "state") else {}
     return RunReport(tree=spec.name, status=res.status, ticks=res.ticks, max_ticks=max_ticks,

@@ -1,8 +1,9 @@
 """Run a behaviour tree in the simulation and report what happened.
 
 :func:`run_tree_in_sim` builds a :class:`~pbd_bt.execute.sim.world.SimWorld` for a scene file and seed,
-sets the tree up with ``tree.setup(world=world, clock=world.clock)`` (so ``timeout`` decorators
-count *simulated* seconds), ticks it with the one tick loop of every world
+sets the tree up with ``tree.setup(world=world, clock=world.timeout_clock)`` (so ``timeout``
+decorators count *simulated* seconds of manipulation: a mobile robot's base drives between
+stands do not count, :class:`~pbd_bt.execute.sim.world.ManipulationClock`), ticks it with the one tick loop of every world
 (:func:`pbd_bt.execute.run.tick_tree`) and returns the one report type,
 :class:`~pbd_bt.execute.run.RunReport` (``ExecutionReport`` is its former name here), with the
 simulation's fields filled in. :func:`run_tree_file` is the same from file paths (what
@@ -114,7 +115,9 @@ def run_tree_in_sim(tree: Any, scene_path: str | Path, seed: int = 0, video: str
             obj = tree(world) if callable(tree) and not _is_behaviour(tree) and not _is_tree(tree) else tree
             bt = obj if _is_tree(obj) else py_trees.trees.BehaviourTree(obj)
             name = bt.root.name
-        bt.setup(world=world, clock=world.clock)
+        # timeouts read the manipulation clock (drives of a mobile base excluded); the run's
+        # own time limit and the timeline read the simulated time
+        bt.setup(world=world, clock=world.timeout_clock)
         n_leaves = sum(1 for b in bt.root.iterate() if not getattr(b, "children", []))
         limit = max_sim_time if max_sim_time is not None else max(300.0, 4.0 * time_budget_per_leaf * max(n_leaves, 1))
         res = tick_tree(bt, world, world.clock, max_ticks=max_ticks, time_limit=limit)

@@ -35,7 +35,7 @@ from pbd_bt.execute.sim.pouring import count_inside
 from pbd_bt.execute.sim.scene_spec import SceneSpec, load_scene
 from pbd_bt.execute.sim.timing import Limits
 
-__all__ = ["JobRecord", "SimClock", "SimWorld"]
+__all__ = ["JobRecord", "ManipulationClock", "SimClock", "SimWorld"]
 
 HANDS = ("right", "left")
 
@@ -56,6 +56,21 @@ class SimClock:
 
     def advance(self, n: int = 1) -> None:
         pass
+
+
+class ManipulationClock(SimClock):
+    """The clock the tree's ``timeout`` decorators read in a simulation: simulated seconds less
+    the time a mobile robot spent relocating (stowing its arm to drive, driving its base to a
+    new stand: :attr:`SimWorld.relocation_s`).
+
+    Why: a tree is robot-independent, so a timeout in it bounds the skill as demonstrated (the
+    manipulation), not how far a particular robot has to drive before it can start. A fixed
+    robot never relocates: for it this clock *is* the simulated time (``t - 0.0 == t``), so its
+    runs are unchanged. A whole-run limit (``max_sim_time``) and the timeline still use the
+    plain simulated time (:class:`SimClock`)."""
+
+    def __call__(self) -> float:
+        return self._world.sim_time - self._world.relocation_s
 
 
 class SimWorld:
@@ -128,6 +143,10 @@ class SimWorld:
         self.transit_executed_s = 0.0
         self.transit_optimum_s = 0.0
         self.clock = SimClock(self)
+        #: Simulated seconds a mobile robot spent relocating (stow + base drive), all jobs together.
+        self.relocation_s = 0.0
+        #: The clock the tree's timeouts read (:class:`ManipulationClock`).
+        self.timeout_clock = ManipulationClock(self)
         #: Transit motions (waypoints, TOPP-RA optimum, executed time) when ``record_motions``.
         self.record_motions = False
         self.motion_log: list[dict[str, Any]] = []

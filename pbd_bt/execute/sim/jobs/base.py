@@ -174,6 +174,9 @@ class SimJob:
         self.done = False
         self.result: JobResult | None = None
         self.t_start = world.sim_time
+        #: the world's relocation time when the job started: a mobile base's drives do not count
+        #: against the job's simulated budget (a fixed robot never relocates)
+        self.relocation_start = getattr(world, "relocation_s", 0.0)
         self.wall_start = time.perf_counter()
         self.metrics: dict[str, Any] = {"planning_time_s": 0.0, "trajectory_duration_s": 0.0,
                                         "topp_optimum_s": 0.0, "executed_duration_s": 0.0,
@@ -200,7 +203,7 @@ class SimJob:
             while steps < self.world.steps_per_poll:
                 next(self._gen)
                 steps += 1
-                if self.world.sim_time - self.t_start > self.world.job_budget_s:
+                if self.manipulation_time() > self.world.job_budget_s:
                     raise JobFailed(FailureReason.TIMEOUT,
                                 f"{self.skill} exceeded its budget of {self.world.job_budget_s:.0f} s sim time")
                 if time.perf_counter() - self.wall_start > self.world.job_wall_budget_s:
@@ -218,6 +221,19 @@ class SimJob:
             return self._finish(JobResult.failure(FailureReason.INTERNAL, f"{type(e).__name__}: {e}",
                                                   **self._metrics()))
         return JobResult(JobStatus.RUNNING, message=self.phase, metrics={"phase": self.phase})
+
+    def stand_probes(self, base: Pose, target: str) -> list[tuple[Pose, ...]] | None:
+        """For a mobile robot's "where to stand" step: TCP pose chains (world) of which one,
+        solved by IK in turn from ``base`` (each seeded by the last), shows that this job can do
+        its work on ``target`` from there; None: the stand planner's generic probes (a grasp of
+        the object, the held object upright above it or on its spot). A job whose work needs more
+        than its first pose (a pour's tilt) says so here, so that the stand it gets serves it."""
+        return None
+
+    def manipulation_time(self) -> float:
+        """Simulated seconds since the job started, less the time the base spent relocating."""
+        w = self.world
+        return w.sim_time - self.t_start - (getattr(w, "relocation_s", 0.0) - self.relocation_start)
 
     def cancel(self) -> None:
         if self.done:

@@ -17,6 +17,8 @@ from pbd_bt.execute.sim.pouring import count_inside, drain_tilt, pour_poses
 POUR_EXTRA_S = 4.0
 #: Steepest tilt a pour uses (a bottle is turned nearly upside down to empty it).
 MAX_POUR_TILT = math.radians(165.0)
+#: Pouring candidates a mobile robot's stand is checked with (:meth:`PourJob.stand_probes`).
+STAND_PROBES = 12
 
 
 @register_sim_job("pour")
@@ -43,6 +45,9 @@ class PourJob(SimJob):
         lip_h = float(self.param("pour_height"))  # the lip's height above the target's rim (m)
         n0 = self._left_in(src)
         if n0 == 0:
+            done = self._already_poured(src, dst)
+            if done is not None:
+                return done
             raise JobFailed(FailureReason.PRECONDITION, f"pour: {src} is empty")
         self.phase = "plan"
         self.world.sync_planner()
@@ -108,10 +113,27 @@ class PourJob(SimJob):
         so = self.env.objects[src]
         return int(count_inside(self.env.particle_positions(src), so.geometry, so.pose()).sum())
 
-    def _sides(self, spose: Any, dpose: Any) -> list[float]:
+    def stand_probes(self, base: Any, target: str) -> list[tuple[Any, ...]] | None:
+        """(upright, fully tilted) TCP poses of the best :data:`STAND_PROBES` pouring candidates
+        as seen from a base at ``base``: a stand serves this pour if the arm reaches both ends of
+        one tilt (the wrist's limits bind at its end), not just the upright pose above the target."""
+        w = self.world
+        src = self.params.get("object") or w.held
+        if src != w.held or w.grasp_in_tcp is None or target != self.params.get("target") \
+                or target not in self.env.objects or self.env.objects[str(src)].geometry.interior is None \
+                or self.env.objects[target].geometry.interior is None:
+            return None
+        tilt, _, _ = self._asked_tilt(str(src))
+        cands = self._candidates(str(src), target, [tilt], float(self.param("pour_height")),
+                                 base_xy=np.asarray(base.p[:2]))[:STAND_PROBES]
+        g_inv = w.grasp_in_tcp.inv()
+        return [(geo.poses[0] * g_inv, geo.poses[-1] * g_inv) for _, _, geo in cands]
+
+    def _sides(self, spose: Any, dpose: Any, base_xy: np.ndarray | None = None) -> list[float]:
         """Sides of the target (angles about its axis, rad) to pour from, best first: toward the
-        source's current place, the robot, and between; last, every side (30 deg apart)."""
-        base = np.asarray(self.env.base_pose.p[:2])
+        source's current place, the robot (at ``base_xy``, default where it stands), and
+        between; last, every side (30 deg apart)."""
+        base = np.asarray(self.env.base_pose.p[:2]) if base_xy is None else np.asarray(base_xy)
         c = np.asarray(dpose.p[:2])
         a_src = math.atan2(spose.p[1] - c[1], spose.p[0] - c[0])
         a_rob = math.atan2(base[1] - c[1], base[0] - c[0])
@@ -191,14 +213,15 @@ class PourJob(SimJob):
                 tilts.append(t)
         return tilts
 
-    def _candidates(self, src: str, dst: str, tilts: list[float], lip_h: float) -> list[tuple[float, float, Any]]:
+    def _candidates(self, src: str, dst: str, tilts: list[float], lip_h: float,
+                    base_xy: np.ndarray | None = None) -> list[tuple[float, float, Any]]:
         """(cost, tilt, pour poses) of every tilt x lip direction x side, cheapest first per tilt
         (little yaw change of the source: the wrist turns less; then close to the side the source
         comes from); the best 90 of the asked tilt, 30 of each other."""
         w, env = self.world, self.env
         so, do = env.objects[src], env.objects[dst]
         spose, dpose = so.pose(), do.pose()
-        angles = self._sides(spose, dpose)
+        angles = self._sides(spose, dpose, base_xy)
         dirs = self._lip_directions(src)
         yaw_now = yaw_of(spose.q)
         # The hand moves with the source: its fingers and palm must clear the table and the
@@ -300,6 +323,24 @@ class PourJob(SimJob):
                                     f"candidates: {stats['no_ik']} without IK upright, {stats['no_carry']} without an "
                                     f"upright carrying path, {stats['no_tilt']} without a tilt path)")
         return chosen
+
+    def _already_poured(self, src: str, dst: str) -> JobResult | None:
+        """An empty source whose particles are already in the target, as the pour's goal asks (at
+        least the world's ``pour_threshold`` of those it started with; e.g. a pour that emptied it
+        and then failed, and is retried): success without moving, nothing poured again. None when
+        the goal does not hold (the source was emptied elsewhere: PRECONDITION)."""
+        env = self.env
+        n_init = int(self.world.initial_particles.get(src, 0))
+        if n_init == 0:
+            return None
+        do = env.objects[dst]
+        in_dst = int(count_inside(env.particle_positions(src), do.geometry, do.pose()).sum())
+        if in_dst < self.world.pour_threshold * n_init:
+            return None
+        self.metrics.update(particles_transferred=0, particles_in_source_before=0, particles_already_in_target=in_dst,
+                            already_poured=True)
+        return JobResult.success(f"{src} is empty and {in_dst}/{n_init} of its particles are already in {dst}: "
+                                 f"the pour's goal holds, nothing poured again")
 
     def _hold_while_flowing(self, src: str):
         """Keep pouring while the stream still runs (a narrow neck lets particles out one by

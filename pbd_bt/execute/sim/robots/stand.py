@@ -116,6 +116,8 @@ class StandPlanner:
         #: (stand, target) pairs a job failed at (no IK / no path): not tried again
         self._rejected: set[tuple] = set()
         self._last: tuple[Pose, list[ReachTarget]] | None = None
+        #: the job whose stand is being chosen (its :meth:`stand_probes` check "over" targets)
+        self._job: Any = None
 
     # ------------------------------------------------------------------ candidates
     def candidates(self, toward: np.ndarray) -> list[Pose]:
@@ -156,20 +158,37 @@ class StandPlanner:
         """Whether the torso and arm reach ``target`` from ``base``: a horizontal grasp from the
         robot's side at the object's mid-height, or one from above (IK, collision-free against
         the table and the robot itself)."""
+        job = self._job if target.kind == "over" else None
         key = (round(base.p[0], 3), round(base.p[1], 3), round(float(base.q[3]), 4), round(float(base.q[0]), 4),
-               target.name, target.kind, round(target.position[0], 3), round(target.position[1], 3), self.world.held)
+               target.name, target.kind, round(target.position[0], 3), round(target.position[1], 3), self.world.held,
+               getattr(job, "skill", ""),
+               None if self.world.grasp_in_tcp is None else tuple(np.round(self.world.grasp_in_tcp.p, 3)))
         if key in self._reach_cache:
             return self._reach_cache[key]
+        chains = job.stand_probes(base, target.name) if job is not None else None
+        if chains is None:
+            chains = [(pose,) for pose in self._probe_poses(base, target)]
         pl = self.world.planner
         old = pl.base_pose
         pl.set_base(base)
         try:
-            ok = any(pl.ik(pose, pl.home, restarts=restarts, ignore=("scene", *self.world.env.objects),
-                           max_solutions=1)[0] is not None for pose in self._probe_poses(base, target))
+            ok = any(self._chain_reached(chain, restarts) for chain in chains)
         finally:
             pl.set_base(old)
         self._reach_cache[key] = ok
         return ok
+
+    def _chain_reached(self, chain: tuple[Pose, ...], restarts: int) -> bool:
+        """Whether IK (the table and the robot itself collision-free) solves every TCP pose of
+        ``chain`` in turn, each seeded by the solution of the one before (the first by the rest
+        configuration), from the planner's base pose."""
+        pl = self.world.planner
+        q = pl.home
+        for pose in chain:
+            q, _ = pl.ik(pose, q, restarts=restarts, ignore=("scene", *self.world.env.objects), max_solutions=1)
+            if q is None:
+                return False
+        return True
 
     def _probe_poses(self, base: Pose, t: ReachTarget) -> list[Pose]:
         """TCP poses any one of which, reached, makes ``t`` reachable (module docstring)."""
@@ -289,6 +308,7 @@ class StandPlanner:
         targets = reach_targets(w, job.params)
         if not targets:
             return
+        self._job = job
         w.sync_planner()
         here = w.env.base_pose
         if self.at_table and self.reaches_all(here, targets):
@@ -361,7 +381,51 @@ class StandPlanner:
         return pts
 
     def drive(self, job: Any, goal: Pose) -> Generator[None, None, None]:
-        """Drive the base to ``goal`` along :meth:`route`, the arm holding still (or first at rest)."""
+        """Drive the base to ``goal`` along :meth:`route`, the arm holding still (or first stowed:
+        :meth:`_stow_paths`); the time it takes is added to the world's ``relocation_s``."""
+        w = self.world
+        env = w.env
+        t_start = env.time
+        try:
+            yield from self._drive(job, goal)
+        finally:
+            # stowing and driving are relocation: the tree's timeouts and the job's budget do not
+            # count them (:class:`~pbd_bt.execute.sim.world.ManipulationClock`); also when cut off
+            w.relocation_s += env.time - t_start
+            job.metrics["relocation_s"] = round(job.metrics.get("relocation_s", 0.0) + env.time - t_start, 6)
+
+    def _stow_paths(self, job: Any, pts: list[np.ndarray]) -> list[np.ndarray]:
+        """Joint paths that bring the arm into a configuration from which the base can follow the
+        route ``pts`` without the arm (or what it holds) hitting anything. Empty hand: the rest
+        configuration. Holding an object: it stays upright all the way (a container of particles
+        spills on a free joint-space motion), pulled in above the base and raised (upright
+        carrying lines, :meth:`~pbd_bt.execute.sim.jobs.base.SimJob.carry_plan`); the rest
+        configuration only if the joint path there keeps it upright too. NO_PATH if none."""
+        from pbd_bt.execute.sim.jobs.base import JobFailed
+        from pbd_bt.execute.world import FailureReason
+
+        w = self.world
+        pl = w.planner
+        q_arm = job.arm_q()
+        if w.held is not None and w.grasp_in_tcp is not None:
+            tcp = w.env.tcp_pose()
+            base = w.env.base_pose
+            R = quat_to_mat(base.q)
+            for fwd, up in ((0.45, 0.10), (0.35, 0.15), (0.55, 0.10), (0.40, 0.25)):
+                p = np.asarray(base.p) + R @ np.array([fwd, 0.0, 0.0])
+                goal = Pose.from_pq([p[0], p[1], float(tcp.p[2]) + up], tcp.q)
+                segs, _ = job.carry_plan(q_arm, tcp, goal)
+                if segs is not None and self._sweep_free(pts, segs[-1][-1]):
+                    return segs
+        res = job.timed_plan(pl.plan, q_arm, pl.home)
+        if res.status != "ok" or res.path is None:
+            raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base")
+        if w.held is not None and not job.timed_plan(job.tilt_ok, res.path):
+            raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base with "
+                                                   f"{w.held} upright")
+        return [res.path]
+
+    def _drive(self, job: Any, goal: Pose) -> Generator[None, None, None]:
         from pbd_bt.execute.sim.jobs.base import JobFailed
         from pbd_bt.execute.sim.timing import Limits, time_parametrize
         from pbd_bt.execute.world import FailureReason
@@ -373,11 +437,9 @@ class StandPlanner:
         q_arm = job.arm_q()
         if not self._sweep_free(pts, q_arm):
             job.phase = "stow"
-            res = job.timed_plan(pl.plan, q_arm, pl.home)
-            if res.status != "ok" or res.path is None:
-                raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base")
-            for tp in job.timed_checked(res.path):
-                yield from job.follow(tp)
+            for path in self._stow_paths(job, pts):
+                for tp in job.timed_checked(path):
+                    yield from job.follow(tp)
             q_arm = job.arm_q()
             if not self._sweep_free(pts, q_arm):
                 raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: the base cannot drive to its stand-off "
