@@ -326,8 +326,9 @@ class ObjectDiscovery:
             diff = self._chanmax(cv2.absdiff(img8, bg8))
             _, fg8 = cv2.threshold(diff, cfg.fg_threshold, 255, cv2.THRESH_BINARY)
             fg8 = cv2.bitwise_and(cv2.bitwise_and(fg8, self.known), free)
-            ys, xs = np.nonzero(fg8)
-            if len(xs):
+            pts = cv2.findNonZero(fg8)  # (N, 1, 2) x, y; None when empty (faster than np.nonzero)
+            if pts is not None:
+                xs, ys = pts[:, 0, 0], pts[:, 0, 1]
                 # shadows: darker than the background with its chromaticity (checked on the
                 # foreground pixels only)
                 a = img[ys, xs] + 1.0
@@ -344,16 +345,19 @@ class ObjectDiscovery:
             _, moving = cv2.threshold(self._chanmax(cv2.absdiff(img8, self.prev)), cfg.still_threshold, 255,
                                       cv2.THRESH_BINARY)
             grow = cv2.bitwise_and(fg8, cv2.bitwise_not(cv2.bitwise_or(moving, near)))
-            self.still = np.where(grow > 0, np.minimum(self.still, 250) + 1, 0).astype(np.uint8)
+            # still count: +1 (at most 251) where grow, else 0; masked copies below instead of
+            # index arrays (np.nonzero over the whole image was a fifth of the motion time)
+            np.minimum(self.still, 250, out=self.still)
+            self.still = cv2.bitwise_and(cv2.add(self.still, 1), grow)
             learn = cv2.bitwise_and(cv2.bitwise_not(fg8), free)
             cv2.accumulateWeighted(img, self.bg, cfg.learn_rate, mask=learn)
-            ay, ax = np.nonzero(self.still >= cfg.absorb_frames)
-            if len(ax):
-                self.bg[ay, ax] = img[ay, ax]
-                self.still[ay, ax] = 0
-            ny, nx = np.nonzero(cv2.bitwise_and(free, cv2.bitwise_not(self.known)))
-            if len(nx):
-                self.bg[ny, nx] = img[ny, nx]
+            _, absorb = cv2.threshold(self.still, cfg.absorb_frames - 1, 255, cv2.THRESH_BINARY)
+            if cv2.countNonZero(absorb):
+                np.copyto(self.bg, img, where=absorb[:, :, None] > 0)
+                self.still = cv2.bitwise_and(self.still, cv2.bitwise_not(absorb))
+            fresh = cv2.bitwise_and(free, cv2.bitwise_not(self.known))
+            if cv2.countNonZero(fresh):
+                np.copyto(self.bg, img, where=fresh[:, :, None] > 0)
             self.known = cv2.bitwise_or(self.known, free)
         self.prev = img8
         self.prev_grey = grey
@@ -385,7 +389,9 @@ class ObjectDiscovery:
             wx0, wy0 = max(0, int(r.centre[0]) - R), max(0, int(r.centre[1]) - R)
             wx1, wy1 = min(w, int(r.centre[0]) + R + 1), min(h, int(r.centre[1]) + R + 1)
             sub = lab[wy0:wy1, wx0:wx1]
-            ys, xs = np.nonzero(np.isin(sub, touching))
+            lut = np.zeros(n, bool)  # component label -> touches the hand (a lookup, not np.isin)
+            lut[touching] = True
+            ys, xs = np.nonzero(lut[sub])
             if len(xs) == 0:
                 continue
             P = np.column_stack([xs + wx0, ys + wy0]).astype(float)
@@ -395,8 +401,7 @@ class ObjectDiscovery:
             sel = P[inside & ahead]
             if len(sel) < max(6, 0.04 * r.size * r.size):
                 continue
-            bx0, by0 = np.percentile(sel, 2, axis=0)
-            bx1, by1 = np.percentile(sel, 98, axis=0)
+            (bx0, by0), (bx1, by1) = np.percentile(sel, [2, 98], axis=0)
             out.append((k, np.array([bx0, by0, bx1 + 1, by1 + 1])))
         return out
 
