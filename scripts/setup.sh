@@ -17,6 +17,12 @@ command -v chromium >/dev/null 2>&1 || need_apt+=(chromium)
 # cmake and g++ build the real BehaviorTree.CPP for the conformance test (tests/test_btcpp_conformance.py).
 command -v cmake >/dev/null 2>&1 || need_apt+=(cmake)
 command -v g++ >/dev/null 2>&1 || need_apt+=(g++)
+# libyaml's headers, a C compiler and Python's headers build the tree-file reader's C extension
+# (pbd_bt/tree/libyaml_compose.pyx, Cython over libyaml).
+[ -f /usr/include/yaml.h ] || need_apt+=(libyaml-dev)
+command -v gcc >/dev/null 2>&1 || need_apt+=(gcc)
+"$PY" -c 'import os, sys, sysconfig; sys.exit(not os.path.exists(os.path.join(sysconfig.get_paths()["include"], "Python.h")))' \
+  || need_apt+=(python3-dev)
 # WordNet 3.0's noun hierarchy maps free-text object names to ontology classes (pbd_bt/knowledge/names.py).
 [ -f /usr/share/wordnet/data.noun ] || need_apt+=(wordnet-base)
 if [ ${#need_apt[@]} -gt 0 ]; then
@@ -30,7 +36,8 @@ if [ -f scripts/setup_vulkan.sh ]; then
   bash scripts/setup_vulkan.sh
 fi
 
-stamp_key=$(cat pyproject.toml constraints.txt scripts/setup.sh | sha256sum | cut -c1-16)
+# the C extension is built by the editable install: its sources are part of the key
+stamp_key=$(cat pyproject.toml constraints.txt scripts/setup.sh setup.py pbd_bt/tree/*.pyx | sha256sum | cut -c1-16)
 stamp="$VENV/.pbd-bt-setup-$stamp_key"
 if [ -f "$stamp" ]; then
   exit 0

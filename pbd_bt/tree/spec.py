@@ -180,6 +180,8 @@ class Provenance:
         object.__setattr__(self, "substitutions", subs)
 
     def is_empty(self) -> bool:
+        if self.source is not None or self.action is not None or self.note is not None:
+            return False  # the usual records, answered without the loop
         for name in _PROVENANCE_FIELDS:
             value = getattr(self, name)
             if value is not None and value != ():

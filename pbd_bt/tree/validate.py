@@ -92,11 +92,16 @@ class TreeValidator:
         self.names: dict[str, str] = {}
         self.cyclic: set[str] = set()
         self.count = 0
+        # Set while checking nodes: how many were visited, and whether any reads or writes the
+        # blackboard or references a subtree (else the data-flow walk has nothing to check).
+        self.visited = 0
+        self.flow_needed = False
         self._param_checks: dict[Any, list[Any]] = {}
         # per validation: each skill class's ports, object ports; provenance records found fine
         self._ports: dict[Any, dict[str, Any]] = {}
         self._object_ports: dict[Any, tuple[Any, ...]] = {}
         self._fine_provenance: set[Any] = set()
+        self._fine_ids: set[int] = set()
 
     def error(self, path: str | None, message: str, **kwargs: Any) -> None:
         self.problems.error(path, message, **kwargs)
@@ -197,6 +202,11 @@ class TreeValidator:
             self.names[name] = path
         if node.provenance is not None:
             self.check_provenance(node.provenance, f"{path}.provenance")
+        self.visited += 1
+        if not self.flow_needed and (
+                isinstance(node, SubtreeRef) or (isinstance(node, SkillNode) and isinstance(
+                    node.params, Mapping) and any(map(is_ref, node.params.values())))):
+            self.flow_needed = True
         kind.check(node, path, self)
         for i, child in enumerate(children_of(node)):
             self.check_node(child, child_path(path, node, i), depth + 1)
@@ -228,11 +238,14 @@ class TreeValidator:
         # Compiled trees repeat the same record on many nodes: one found fine is not re-checked
         # (a record with problems is checked, and reported, at every path). The key holds the
         # numbers' types: True == 1 == 1.0, but only the int is a valid action_index.
+        if id(prov) in self._fine_ids:  # the same record object (the spec is alive meanwhile)
+            return
         frames = prov.frames
         key = (prov, type(prov.action_index), type(prov.confidence),
                tuple(map(type, frames)) if isinstance(frames, tuple) else type(frames))
         try:
             if key in self._fine_provenance:
+                self._fine_ids.add(id(prov))
                 return
         except TypeError:  # a field holds something unhashable: check it, it is wrong anyway
             self._check_provenance(prov, path)
@@ -241,6 +254,7 @@ class TreeValidator:
         self._check_provenance(prov, path)
         if len(self.problems.problems) == before:
             self._fine_provenance.add(key)
+            self._fine_ids.add(id(prov))
 
     def _check_provenance(self, prov: Provenance, path: str) -> None:
         for key in ("source", "activity", "action", "note"):
@@ -322,7 +336,10 @@ class TreeValidator:
                         self.error(f"{path}.remap.{key}",
                                    f"subtree {node.subtree!r} does not use {{{key}}} (it uses: "
                                    f"{', '.join(sorted(used)) or 'no keys'})")
-        if not cyclic:
+        # The walk in tick order checks values bound through remaps and blackboard reads, and
+        # the expanded size: without subtree references or {key} values only the size can be
+        # wrong, and the main tree is no larger than all the nodes visited.
+        if not cyclic and (self.flow_needed or self.visited > MAX_EXPANDED_NODES):
             self.count = 0
             written: set[str] = set(spec.blackboard) if isinstance(spec.blackboard, Mapping) \
                 else set()

@@ -2,9 +2,10 @@
 canonical dumper. The format is documented in :mod:`pbd_bt.tree.spec`; node kinds read and dump
 themselves (:mod:`pbd_bt.tree.kinds`).
 
-Reading is libyaml's C parser (``yaml.CSafeLoader``) driven event by event: nothing is ever
-constructed from the document, every value keeps its line, and tags, anchors, aliases, nesting
-deeper than ``3 * MAX_DEPTH`` and files over ``MAX_FILE_BYTES`` are rejected with file and line.
+Reading is libyaml's C parser composed in C (:mod:`pbd_bt.tree.libyaml_compose`, a Cython
+extension): nothing is ever constructed from the document, every value keeps its line, and tags,
+anchors, aliases, nesting deeper than ``3 * MAX_DEPTH`` and files over ``MAX_FILE_BYTES`` are
+rejected with file and line. Plain scalars are typed here, as YAML 1.1 (PyYAML's safe loader).
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import yaml
 
 from pbd_bt.errors import InputError, ValidationError
 from pbd_bt.fileio import write_text_atomic
+from pbd_bt.tree import libyaml_compose
 from pbd_bt.tree.kinds import KindRegistry, Shape, default_kinds
+from pbd_bt.tree.libyaml_compose import YNode
 from pbd_bt.tree.problems import ProblemLog, TreeValidationError
 from pbd_bt.tree.spec import (FORMAT, MAX_DEPTH, MAX_FILE_BYTES, PROVENANCE_KEYS,
                               SUBSTITUTION_KEYS, Provenance, Substitution, TreeSpec)
@@ -31,30 +34,14 @@ if not getattr(yaml, "__with_libyaml__", False):  # pragma: no cover - Debian/Py
 
 
 # ================================================================================================
-# Composing: C events -> YNode tree (values with lines), strictly
+# Composing: libyaml -> YNode tree (values with lines), strictly
 # ================================================================================================
-
-class YNode:
-    """A composed YAML value with its 1-based line: kind is 'map' (value: key -> (key line,
-    YNode)), 'seq' (list of YNode) or 'scalar' (a Python str/int/float/bool/None)."""
-
-    __slots__ = ("kind", "value", "line")
-
-    def __init__(self, kind: str, value: Any, line: int):
-        self.kind, self.value, self.line = kind, value, line
-
-
-class _Rejected(Exception):
-    def __init__(self, message: str, mark: Any):
-        super().__init__(message)
-        self.line = mark.line + 1 if mark is not None else None
-
 
 _CONSTRUCTOR = yaml.constructor.SafeConstructor()
 _RESOLVER = yaml.resolver.Resolver()
 # YAML 1.1 implicit types start with one of these characters; any other plain scalar is a string
 # (this skips the regex resolver for names, the bulk of a tree file).
-_MAYBE_TYPED = frozenset("yYnNtTfFoO-+0123456789.~<=")
+_MAYBE_TYPED = frozenset(libyaml_compose.MAYBE_TYPED)
 # YAML 1.1's implicit null and bool words (yaml.resolver.Resolver's regexes, spelled out)
 _NULL_WORDS = frozenset({"~", "null", "Null", "NULL"})
 _BOOL_WORDS = frozenset({"yes", "Yes", "YES", "no", "No", "NO", "true", "True", "TRUE", "false",
@@ -87,127 +74,6 @@ def _plain_scalar(value: str) -> Any:
     return value  # str, and timestamps / '<<' / '=' read as plain strings
 
 
-def _check_event(event: Any) -> None:
-    if event.anchor is not None:
-        raise _Rejected(f"YAML anchors (&{event.anchor}) are not allowed in tree files",
-                        event.start_mark)
-    if event.tag is not None:
-        raise _Rejected(f"YAML tags are not allowed in tree files (found {event.tag!r}); "
-                        f"tree files are plain data", event.start_mark)
-
-
-def _compose_events(text: str, problems: ProblemLog) -> YNode | None:
-    loader = yaml.CSafeLoader(text)
-    scalar_ev, map_ev, seq_ev = yaml.ScalarEvent, yaml.MappingStartEvent, yaml.SequenceStartEvent
-    map_end, seq_end = yaml.MappingEndEvent, yaml.SequenceEndEvent
-    limit = 3 * MAX_DEPTH
-    nokey, badkey = _NOKEY, _BADKEY
-    # The open collection is held in locals (the hot path: a scalar in a mapping or a list):
-    # its YNode, container, whether it is a mapping, the pending key (or _NOKEY / _BADKEY) and
-    # its line, and whether the collection is itself a (rejected) mapping key. ``stack`` saves
-    # the enclosing ones; ``depth`` counts the open collections.
-    current: YNode | None = None
-    container: Any = None
-    in_map = False
-    pending: Any = nokey
-    key_line = 0
-    as_key = False
-    stack: list[tuple[Any, ...]] = []
-    depth = 0
-    root: YNode | None = None
-    docs = 0
-    # A tree file repeats the same few plain scalars (keys, names, numbers): each distinct one
-    # is typed once per document.
-    typed: dict[str, Any] = {}
-    typed_get = typed.get
-    plain_scalar = _plain_scalar
-    try:
-        get = loader.get_event
-        while True:
-            event = get()  # None after the stream's end
-            etype = type(event)
-            if etype is scalar_ev:
-                if event.anchor is not None or event.tag is not None:
-                    _check_event(event)
-                value = event.value
-                if event.implicit[0]:
-                    known = typed_get(value, nokey)
-                    value = typed.setdefault(value, plain_scalar(value)) if known is nokey else known
-                line = event.start_mark.line + 1
-                if in_map:
-                    if pending is nokey:  # a mapping key
-                        if value.__class__ is str:
-                            pending, key_line = value, line
-                        else:
-                            problems.error(None, f"mapping key {value!r} is not a string "
-                                                 f"(quote it)", line=line)
-                            pending, key_line = badkey, line
-                        continue
-                    if pending is not badkey:
-                        if pending in container:
-                            problems.error(None, f"duplicate key {pending!r} (first at line "
-                                                 f"{container[pending][0]})", line=key_line)
-                        else:
-                            container[pending] = (key_line, YNode("scalar", value, line))
-                    pending = nokey
-                    continue
-                if current is not None:
-                    container.append(YNode("scalar", value, line))
-                    continue
-                node = YNode("scalar", value, line)
-            elif etype is map_ev or etype is seq_ev:
-                if event.anchor is not None or event.tag is not None:
-                    _check_event(event)
-                if depth >= limit:
-                    raise _Rejected("nesting too deep", event.start_mark)
-                is_map = etype is map_ev
-                items: Any = {} if is_map else []
-                node = YNode("map" if is_map else "seq", items, event.start_mark.line + 1)
-                rejected_key = in_map and pending is nokey
-                if rejected_key:  # a collection as a mapping key
-                    problems.error(None, "mapping keys must be plain strings", line=node.line)
-                    pending, key_line = badkey, node.line
-                stack.append((current, container, in_map, pending, key_line, as_key))
-                current, container, in_map, pending, key_line, as_key = \
-                    node, items, is_map, nokey, 0, rejected_key
-                depth += 1
-                continue
-            elif etype is map_end or etype is seq_end:
-                node, was_key = current, as_key  # type: ignore[assignment]
-                current, container, in_map, pending, key_line, as_key = stack.pop()
-                depth -= 1
-                if was_key:  # it was a (rejected) key: the value comes next
-                    continue
-            elif event is None:
-                break
-            elif etype is yaml.AliasEvent:
-                raise _Rejected("YAML aliases (*name) are not allowed in tree files",
-                                event.start_mark)
-            elif etype is yaml.DocumentStartEvent:
-                docs += 1
-                if docs > 1:
-                    raise _Rejected("malformed YAML: expected a single document in the stream "
-                                    "but found another document", event.start_mark)
-                continue
-            else:
-                continue
-            if current is None:
-                root = node
-            elif not in_map:
-                container.append(node)
-            else:
-                if pending is not badkey:
-                    if pending in container:
-                        problems.error(None, f"duplicate key {pending!r} (first at line "
-                                             f"{container[pending][0]})", line=key_line)
-                    else:
-                        container[pending] = (key_line, node)
-                pending = nokey
-    finally:
-        loader.dispose()
-    return root
-
-
 class _Marker:
     def __init__(self, name: str):
         self.name = name
@@ -222,28 +88,31 @@ _BADKEY = _Marker("<bad key>")
 
 def compose_yaml(text: str, problems: ProblemLog) -> YNode | None:
     """The document as YNodes (None if empty or unreadable; problems are logged). libyaml
-    parses in C; the events are composed here, so the first anchor, alias or tag is rejected
-    with its line before anything else is built."""
+    parses and :mod:`pbd_bt.tree.libyaml_compose` composes in C, so the first anchor, alias or
+    tag is rejected with its line before anything else is built."""
+    found: list[tuple[str, int]] = []  # non-fatal problems, in the order found
+    root: YNode | None = None
+    fatal: tuple[str, int | None] | None = None
     try:
-        return _compose_events(text, problems)
-    except _Rejected as exc:
-        problems.error(None, str(exc), line=exc.line)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        problem = " ".join(str(p) for p in (exc.context, exc.problem) if p)
-        if exc.context_mark is not None and mark is not None \
-                and exc.context_mark.line != mark.line:
-            problem += f" (the construct started at line {exc.context_mark.line + 1})"
-        problems.error(None, f"malformed YAML: {problem}", line=mark.line + 1 if mark else None)
-    except yaml.reader.ReaderError as exc:
-        line = text.count("\n", 0, exc.position) + 1
-        problems.error(None, f"malformed YAML: character #x{exc.character:04x} is not allowed "
-                             f"({exc.reason})", line=line)
-    except yaml.YAMLError as exc:
-        problems.error(None, f"malformed YAML: {exc}", line=None)
-    except RecursionError:
-        problems.error(None, "malformed YAML: nesting too deep", line=1)
-    return None
+        root = libyaml_compose.compose(text, _plain_scalar, 3 * MAX_DEPTH, _NOKEY, _BADKEY, found)
+    except libyaml_compose.Rejected as exc:
+        fatal = exc.message, exc.line
+    except libyaml_compose.Malformed as exc:
+        if exc.kind == "reader":  # libyaml counts the offset in bytes of the UTF-8 text
+            line = text.encode("utf-8")[: exc.offset].count(b"\n") + 1
+            fatal = (f"malformed YAML: character #x{exc.value:04x} is not allowed "
+                     f"({exc.problem})", line)
+        else:
+            problem = " ".join(p for p in (exc.context, exc.problem) if p)
+            if exc.context_line is not None and exc.context_line != exc.line:
+                problem += f" (the construct started at line {exc.context_line})"
+            fatal = f"malformed YAML: {problem}", exc.line
+    for message, line in found:
+        problems.error(None, message, line=line)
+    if fatal is not None:
+        problems.error(None, fatal[0], line=fatal[1])
+        return None
+    return root
 
 
 # ================================================================================================
@@ -263,6 +132,7 @@ class YamlReader:
         self._kind_keys = tuple(kinds.keys())
         self._kind_set = frozenset(self._kind_keys)
         self._allowed: dict[str, tuple[tuple[str, ...], frozenset[str]]] = {}
+        self._provenance: dict[tuple[Any, ...], Provenance] = {}
 
     # ---- helpers for kinds ----------------------------------------------------------------------
     def keys(self, y: YNode, allowed: Seq[str], what: str) -> None:
@@ -417,11 +287,9 @@ class YamlReader:
             return None
         entries = y.value
         lines, prefix, kind_set = problems.lines, path + ".", self._kind_set
-        found = []
-        for key, (key_line, _) in entries.items():  # self.mark(path, entries), and the kind
+        for key, (key_line, _) in entries.items():  # self.mark(path, entries)
             lines[prefix + key] = key_line
-            if key in kind_set:
-                found.append(key)
+        found: Any = kind_set.intersection(entries)
         if len(found) > 1:
             found = [k for k in keys if k in entries]  # named in the registry's order
         if not found:
@@ -434,15 +302,16 @@ class YamlReader:
             problems.error(f"{path}.{found[1]}", f"node has several kinds ({', '.join(found)}); "
                                                  f"use exactly one")
             return None
-        kind = self.kinds.get(found[0])
+        kind = self.kinds.get(next(iter(found)))
         allowed = self._allowed.get(kind.key)
         if allowed is None:
             yaml_keys = tuple(kind.yaml_keys())
             allowed = self._allowed[kind.key] = (yaml_keys, frozenset(yaml_keys))
-        for key, (key_line, _) in entries.items():
-            if key not in allowed[1]:
-                problems.error(None, f"unknown key {key!r} in a {kind.key} node "
-                                     f"(allowed: {', '.join(allowed[0])})", line=key_line)
+        if not entries.keys() <= allowed[1]:
+            for key, (key_line, _) in entries.items():
+                if key not in allowed[1]:
+                    problems.error(None, f"unknown key {key!r} in a {kind.key} node "
+                                         f"(allowed: {', '.join(allowed[0])})", line=key_line)
         named = entries.get("name")
         name: Any = None
         if named is None:
@@ -466,11 +335,14 @@ class YamlReader:
         if y.kind != "map":
             problems.error(path, "provenance must be a mapping")
             return None
-        self.keys(y, PROVENANCE_KEYS, "provenance")
-        self.mark(path, y.value)
         values: dict[str, Any] = {}
-        for key, (_, value) in y.value.items():
+        lines, prefix = problems.lines, path + "."
+        before = len(problems.problems)
+        for key, (key_line, value) in y.value.items():  # also self.keys() and self.mark()
+            lines[prefix + key] = key_line
             if key not in _PROVENANCE_SET:
+                problems.error(None, f"unknown key {key!r} in provenance "
+                                     f"(allowed: {', '.join(PROVENANCE_KEYS)})", line=key_line)
                 continue
             if value.kind == "scalar" and key != "substitutions":  # as plain() reads it
                 values[key] = value.value
@@ -501,7 +373,20 @@ class YamlReader:
             ok, plain = self.plain(value, allow_list=key in ("frames", "constraints"))
             if ok:
                 values[key] = plain
-        return Provenance(**values)
+        if len(problems.problems) != before or "substitutions" in values:
+            return Provenance(**values)
+        # Compiled trees repeat the same record on many nodes: equal records read without a
+        # problem are one object (the validator then checks it once). The key holds the values'
+        # types, as True == 1 == 1.0.
+        vals = tuple(values.values())
+        frames, constraints = values.get("frames"), values.get("constraints")
+        memo_key = (tuple(values), vals, tuple(map(type, vals)),
+                    tuple(map(type, frames)) if frames.__class__ is tuple else None,
+                    tuple(map(type, constraints)) if constraints.__class__ is tuple else None)
+        prov = self._provenance.get(memo_key)
+        if prov is None:
+            prov = self._provenance[memo_key] = Provenance(**values)
+        return prov
 
 
 # ================================================================================================
