@@ -72,6 +72,8 @@ SOURCES = ("motion", "proposals", "detector")
 #: detector classes that never are a handled object (the demonstrator, the support)
 NOT_OBJECTS = frozenset({"person", "dining table", "table", "bed", "couch", "chair", "bench", "tv", "refrigerator"})
 GENERIC_LABEL = "object"
+#: stored frames kept decoded for the footprint checks (~0.23 MB each at the default work width)
+DECODED_FRAMES = 64
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,15 @@ class DiscoveryConfig:
     min_footprint_change: float = 0.3  # fraction of its footprint that must change when it leaves / arrives
     min_footprint_visible: float = 0.3  # ... measured on frames where this fraction of it is not hand or arm
     max_rest_change: float = 0.2     # rest fill: the footprint still looks as it did (changed fraction under this)
+    #: carry fill: beyond its first / last observed row an object either rests or moves with the
+    #: hand at it; followed with the hand's displacement while its appearance (hands masked) stays
+    #: as it was (changed fraction under this, frame to frame and against the boundary row)
+    carry_change: float = 0.35
+    carry_ref_change: float = 0.55
+    carry_margin: float = 0.1        # ... moving with the hand must explain it this much better than resting
+    carry_search: float = 0.15       # local search around the hand-moved box (x box side)
+    refind_search: float = 0.5       # after its last row an object is re-found within this (x its size) of where it was left
+    carry_unseen: int = 4            # most consecutive rows the hand hides it (unverified) before the carry stops
     #: a discovered object that is a detector's track extends that track before its first and
     #: after its last row (a lifted object the detector stops seeing); else it is dropped
     fill_detector_tracks: bool = True
@@ -224,6 +235,9 @@ class ObjectDiscovery:
         self.rows = 0
         self._hist: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # row -> [(box, hist)]
         self._frames: dict[int, tuple[np.ndarray, np.ndarray, tuple[int, int]]] = {}
+        #: the last decoded stored frames (row -> read-only float image, mask), least recent first:
+        #: the footprint checks after the last frame load the same rows again and again
+        self._decoded: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._pending: tuple | None = None  # the row look() saw, until add_detections()
         self.timing = {"motion": 0.0, "proposals": 0.0, "track": 0.0}
         self._k3 = np.ones((3, 3), np.uint8)
@@ -545,10 +559,17 @@ class ObjectDiscovery:
         x = self._frames.get(row)
         if x is None:
             return None
-        jpg, bits, shape = x
-        img = self.cv2.imdecode(jpg, self.cv2.IMREAD_COLOR).astype(np.float32)
-        m = np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
-        return img, m
+        hit = self._decoded.pop(row, None)
+        if hit is None:
+            jpg, bits, shape = x
+            img = self.cv2.imdecode(jpg, self.cv2.IMREAD_COLOR).astype(np.float32)
+            m = np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
+            img.flags.writeable = m.flags.writeable = False  # shared by every caller: never changed
+            hit = (img, m)
+            if len(self._decoded) >= DECODED_FRAMES:
+                self._decoded.pop(next(iter(self._decoded)))
+        self._decoded[row] = hit
+        return hit
 
     def _changed(self, box_a: np.ndarray, row_a: int, row_b: int, shift: np.ndarray) -> tuple[float, float]:
         """(fraction of the footprint's visible pixels that differ between rows a and b, fraction
@@ -666,12 +687,17 @@ class ObjectDiscovery:
                 rejected[inst] = (f"nothing changed where it stood (pick {pick_change:.2f}, place "
                                   f"{place_change:.2f}): not an object apart from the hand")
                 continue
+            # beyond the rows the sources saw, the object moves with the hand at it (a lift the
+            # sources lose in the motion blur, a grasp before the motion began) while it looks as
+            # it did: appearance-checked, so an object the hand leaves behind is not carried
+            carried = self._carry_fill(box, int(rows[0]), int(rows[-1]), offset)
+            seen_rows = np.nonzero(np.isfinite(box).all(axis=1))[0]
             tracked = box.copy()  # before the rest fill: what the sources saw (and the tracker filled)
-            filled = self._fill_rest(box, int(rows[0]), int(rows[-1]), offset)
+            filled = self._fill_rest(box, int(seen_rows[0]), int(seen_rows[-1]), offset)
             srcs = {s: sum(1 for _, lab in obs if lab == s) for s in SOURCES}
             found.append({"inst": inst, "box": box, "tracked": tracked, "rows": rows, "score": tr.score, "sources": srcs,
                           "travel": travel, "pick_change": pick_change, "place_change": place_change,
-                          "rest_filled": filled})
+                          "rest_filled": filled, "carried": carried})
         # one object, several tracks (two sources, a lost and re-found track): merge
         found.sort(key=lambda f: -len(f["rows"]))
         merged: list[dict[str, Any]] = []
@@ -719,7 +745,11 @@ class ObjectDiscovery:
                 both = rows[np.isfinite(dt.box[rows]).all(axis=1)]
                 if len(both) >= 2:
                     ious = np.array([iou_matrix([box[r]], [dt.box[r]])[0, 0] for r in both])
+                    # one box inside the other is the same object only at a like size: a small
+                    # object lifted out of a larger box (a mug in front of a plant) is not that box
                     inside = np.array([_inter(box[r], dt.box[r]) / max(min(_area(box[r]), _area(dt.box[r])), 1e-9)
+                                       if max(_area(box[r]), _area(dt.box[r])) <= cfg.split_area *
+                                       max(min(_area(box[r]), _area(dt.box[r])), 1e-9) else 0.0
                                        for r in both])
                     same_rows = (ious >= cfg.same_track_iou) | (inside >= cfg.same_track_inside)
                     if np.sum(same_rows) >= max(3, 0.5 * len(both)):
@@ -729,7 +759,8 @@ class ObjectDiscovery:
             rec = {"sources": f["sources"], "named_by": name, "rows": [int(rows[0]), int(rows[-1])],
                    "travel_px": round(f["travel"], 1), "footprint_change": {
                        "pick": round(f["pick_change"], 3), "place": round(f["place_change"], 3)},
-                   "rest_filled_rows": f["rest_filled"], "tracks_merged": f.get("merged", []),
+                   "rest_filled_rows": f["rest_filled"],
+                   "carried_rows": f.get("carried", [0, 0]), "tracks_merged": f.get("merged", []),
                    "rest_before": None if rest_before is None else [round(float(v), 1) for v in rest_before],
                    "rest_after": None if rest_after is None else [round(float(v), 1) for v in rest_after],
                    "appearance": self._appearance(box, rows)}
@@ -749,7 +780,15 @@ class ObjectDiscovery:
                     seen = f["tracked"]
                     miss = outside & np.isfinite(seen).all(axis=1)
                     nb[miss] = seen[miss]
-                    out[same] = ObjectTrack(dt.instance, dt.label, nb, dt.score)
+                    # the handled object beyond the detector's last (first) box: with the hand
+                    have = np.nonzero(np.isfinite(nb).all(axis=1))[0]
+                    if len(have):
+                        rec["carried_rows"] = self._carry_fill(nb, int(have[0]), int(have[-1]), offset)
+                    sc = None if dt.score is None else np.array(dt.score, float)
+                    have = np.nonzero(np.isfinite(nb).all(axis=1))[0]
+                    if len(have):
+                        rec["refound_rows"] = self._refind_after(nb, sc, int(have[-1]), offset)
+                    out[same] = ObjectTrack(dt.instance, dt.label, nb, sc)
                     rec["filled_rows"] = int(miss.sum())
                 meta_objs[same] = rec
                 continue
@@ -761,7 +800,10 @@ class ObjectDiscovery:
                 new = f"{prefix}_{counters[prefix]}"
                 if new not in out:
                     break
-            out[new] = ObjectTrack(new, label, box, f["score"])
+            sc = None if f["score"] is None else np.array(f["score"], float)
+            have = np.nonzero(np.isfinite(box).all(axis=1))[0]
+            rec["refound_rows"] = self._refind_after(box, sc, int(have[-1]), offset) if len(have) else 0
+            out[new] = ObjectTrack(new, label, box, sc)
             meta_objs[new] = rec
         meta = {"sources": list(cfg.sources), "candidates": dict(self.counts), "objects": meta_objs,
                 "rejected_tracks": rejected, "camera_unfitted_frames": self.camera_failed,
@@ -869,6 +911,203 @@ class ObjectDiscovery:
                 box[r] = F + np.tile(offset[r] - offset[ref], 2)
             added[k] = len(fill)
         return added
+
+    def _carry_fill(self, box: np.ndarray, first: int, last: int, offset: np.ndarray) -> list[int]:
+        """Extend the track before ``first`` and after ``last`` with the hand at it: each step
+        moves the box by that hand's displacement (a resting object under a still hand stays
+        put), searched locally, and is kept while the object's pixels outside the hands look as
+        they did on the previous kept row (changed fraction under ``carry_change``) and not too
+        unlike the boundary row (``carry_ref_change``). Rows where the hands hide most of it are
+        kept unverified, at most ``carry_unseen`` in a row and never at the end. The carry stops
+        where no hand touches the box or the box leaves the image. In place; returns [rows
+        before, rows after]."""
+        cfg = self.cfg
+        added = [0, 0]
+        k = 0.5 * self.scale  # frame px -> stored (half work) px
+        for side, (ref, step) in enumerate(((first, -1), (last, 1))):
+            R = self._load(ref)
+            if R is None or not np.isfinite(box[ref]).all():
+                continue
+            ref_box = box[ref].copy()
+            ref_patch = self._patch(R, ref_box * k)
+            prev_patch, prev_box, prev_row = ref_patch, ref_box, ref
+            fill: list[tuple[int, np.ndarray, bool]] = []
+            unseen = 0
+            r = ref + step
+            while 0 <= r < self.rows and not np.isfinite(box[r]).all():
+                d = self._hand_shift(prev_box, prev_row, r)
+                if d is None:
+                    break
+                pred = prev_box + np.tile(d + offset[r] - offset[prev_row], 2)
+                W, H = self.image_size
+                if pred[0] < 0 or pred[1] < 0 or pred[2] > W or pred[3] > H:
+                    break
+                T = self._load(r)
+                if T is None:
+                    break
+                # a handled object rests (the hand slides over it) or moves with the hand: the
+                # better-looking of the two, resting where they look alike
+                # (a resting object looks as it did at the boundary row; a moving one may turn
+                # or blur, so frame to frame, with a looser check against the boundary row)
+                still = self._best_match(T, (prev_box + np.tile(offset[r] - offset[prev_row], 2)) * k,
+                                         prev_patch, ref_patch, score=True, ref_limit=cfg.carry_change)
+                moved = self._best_match(T, pred * k, prev_patch, ref_patch, score=True)
+                # carried only where moving with the hand explains its pixels clearly better
+                # than resting does; at rest (or where the two look alike: a plain surface) the
+                # carry stops and the rest fill takes over
+                if moved is None or (still is not None and still[1] and still[2] <= moved[2] + cfg.carry_margin):
+                    best = None
+                else:
+                    best = moved[:2]
+                if best is None:
+                    break
+                b, ok = best
+                b = b / k
+                if ok:
+                    unseen = 0
+                    prev_patch = self._patch(T, b * k)
+                else:
+                    unseen += 1
+                    if unseen > cfg.carry_unseen:
+                        break
+                fill.append((r, b, ok))
+                prev_box, prev_row = b, r
+                r += step
+            while fill and not fill[-1][2]:
+                fill.pop()
+            for r, b, _ in fill:
+                box[r] = b
+            added[side] = len(fill)
+        return added
+
+    def _refind_after(self, box: np.ndarray, score: np.ndarray | None, last: int, offset: np.ndarray) -> int:
+        """After the last row of a track: the object where the hand left it, re-found by its
+        appearance (its pixels outside the hands at ``last``) within ``refind_search`` of its size
+        around that place, on the rows where it still looks like it (changed fraction under
+        ``carry_ref_change``: a cap swinging on a peg, a plant settling in a vase); it must not
+        wander off (the whole run stays within that window). These are observations, so they get a
+        score (the fraction that matched). Stops at the first row it is not found. In place;
+        returns the rows added."""
+        cfg = self.cfg
+        k = 0.5 * self.scale
+        R = self._load(last)
+        if R is None or not np.isfinite(box[last]).all():
+            return 0
+        ref_box = box[last] * k
+        ref = self._patch(R, ref_box)
+        if ref is None:
+            return 0
+        side = max(ref_box[2] - ref_box[0], ref_box[3] - ref_box[1])
+        s = max(1, int(round(cfg.refind_search * side)))
+        step = max(1, s // 4)
+        h, w = ref[1].shape
+        added = touched = 0
+        for r in range(last + 1, self.rows):
+            if np.isfinite(box[r]).all():
+                break
+            T = self._load(r)
+            if T is None:
+                break
+            c0 = ref_box + np.tile(offset[r] - offset[last], 2) * k
+            best, best_ch = None, 2.0
+            for dy in range(-s, s + 1, step):
+                for dx in range(-s, s + 1, step):
+                    x0, y0 = int(round(c0[0] + dx)), int(round(c0[1] + dy))
+                    b = np.array([x0, y0, x0 + w, y0 + h], float)
+                    ch, vis = self._patch_change(ref, self._patch(T, b))
+                    if vis >= cfg.min_footprint_visible and ch < best_ch:
+                        best, best_ch = b, ch
+            if best is None or best_ch >= cfg.carry_ref_change:
+                break
+            hb = self.hand_boxes.get(r, np.zeros((0, 4)))
+            sz = np.maximum(hb[:, 2] - hb[:, 0], hb[:, 3] - hb[:, 1]) if len(hb) else []
+            if any(_box_gap(best / k, x) <= cfg.reach * z for x, z in zip(hb, sz)):
+                # a hand is at it: not (yet) known to be left there - carrying is not
+                # re-finding; the hand may still be letting go, so look on, for a short while
+                touched += 1
+                if touched > cfg.tracker.max_gap:
+                    break
+                continue
+            box[r] = best / k
+            if score is not None:
+                score[r] = round(1.0 - best_ch, 3)
+            added += 1
+        return added
+
+    def _hand_shift(self, b: np.ndarray, row: int, nxt: int) -> np.ndarray | None:
+        """Displacement (frame px) from ``row`` to ``nxt`` of the hand touching box ``b`` at
+        ``row`` (the nearest hand at ``nxt`` to it); None when no hand touches it or none is seen next."""
+        ha, hb = self.hand_boxes.get(row), self.hand_boxes.get(nxt)
+        if ha is None or hb is None or not len(ha) or not len(hb):
+            return None
+        sz = np.maximum(ha[:, 2] - ha[:, 0], ha[:, 3] - ha[:, 1])
+        gaps = np.array([_box_gap(b, x) for x in ha])
+        j = int(np.argmin(gaps))
+        if gaps[j] > self.cfg.reach * sz[j]:
+            return None
+        ca = 0.5 * (ha[j, :2] + ha[j, 2:])
+        cb = 0.5 * (hb[:, :2] + hb[:, 2:])
+        i = int(np.argmin(np.linalg.norm(cb - ca, axis=1)))
+        if np.linalg.norm(cb[i] - ca) > 0.5 * sz[j]:
+            return None  # that hand is not seen on the next row (another hand is)
+        return cb[i] - ca
+
+    @staticmethod
+    def _patch(F: tuple[np.ndarray, np.ndarray], b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(pixels, hidden mask) of box ``b`` (stored px) in stored frame ``F``; None off the image."""
+        img, m = F
+        h, w = m.shape
+        x0, y0, x1, y1 = [int(round(v)) for v in b]
+        if x0 < 0 or y0 < 0 or x1 > w or y1 > h or x1 - x0 < 2 or y1 - y0 < 2:
+            return None
+        return img[y0:y1, x0:x1], m[y0:y1, x0:x1]
+
+    def _patch_change(self, a: tuple[np.ndarray, np.ndarray] | None,
+                      b: tuple[np.ndarray, np.ndarray] | None) -> tuple[float, float]:
+        """(changed fraction of the pixels visible in both, visible fraction) of two same-size patches."""
+        if a is None or b is None or a[0].shape != b[0].shape:
+            return 1.0, 0.0
+        vis = ~a[1] & ~b[1]
+        fv = float(vis.mean())
+        if vis.sum() < 4:
+            return 1.0, fv
+        diff = np.abs(a[0] - b[0]).max(axis=2)
+        return float((diff[vis] > self.cfg.fg_threshold).mean()), fv
+
+    def _best_match(self, T: tuple[np.ndarray, np.ndarray], pred: np.ndarray, prev, ref,
+                    score: bool = False, ref_limit: float | None = None) -> tuple | None:
+        """Best box near ``pred`` (stored px) in frame ``T`` that looks like ``prev`` (and not too
+        unlike ``ref``): (box, verified); verified False where the hands hide most of it; None
+        when no position looks like it."""
+        cfg = self.cfg
+        if prev is None:
+            return None
+        side = max(pred[2] - pred[0], pred[3] - pred[1])
+        s = max(1, int(round(cfg.carry_search * side)))
+        step = max(1, s // 2)
+        best, best_ch, hidden = None, 2.0, None
+        for dy in range(-s, s + 1, step):
+            for dx in range(-s, s + 1, step):
+                b = pred + np.array([dx, dy, dx, dy], float)
+                # same size as the previous patch (integer rounding of the box's origin only)
+                x0, y0 = int(round(b[0])), int(round(b[1]))
+                b = np.array([x0, y0, x0 + prev[0].shape[1], y0 + prev[0].shape[0]], float)
+                P = self._patch(T, b)
+                ch, vis = self._patch_change(prev, P)
+                if vis < cfg.min_footprint_visible:
+                    if hidden is None and dx == 0 and dy == 0:
+                        hidden = b
+                    continue
+                if ch < best_ch:
+                    best, best_ch = b, ch
+        if best is not None and best_ch < cfg.carry_change:
+            ch_ref, vis_ref = self._patch_change(ref, self._patch(T, best))
+            if vis_ref < cfg.min_footprint_visible or ch_ref < (cfg.carry_ref_change if ref_limit is None else ref_limit):
+                return (best, True, best_ch) if score else (best, True)
+            return None
+        if best is None and hidden is not None:
+            return (hidden, False, 1.0) if score else (hidden, False)
+        return None
 
     def _rests(self, box: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Median box of the first / last run of still rows (None when the track starts / ends moving)."""

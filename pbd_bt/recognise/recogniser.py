@@ -506,6 +506,11 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
         # the hand is at the object to the last frame, and the object never left the place it
         # was lifted to: it is still held there when the clip ends, not put down
         return None, "demonstration ends while holding"
+    if ep.end >= n - 1 and ep.lifted_at is not None and not fd.eval('C6', h=ep.hand, o=ep.obj)[release:].any() \
+            and lower_height(fd, ep.obj, ep.lifted_at, n - 1) < fd.rise_for(ep.obj):
+        # the hand never leaves it and it was not brought down after the lift: held still in
+        # the air when the clip ends (a still hand and object look like a release), not put down
+        return None, "demonstration ends while holding"
     if ep.lifted_at is not None and not ep.held_from_start and release - ep.lifted_at < fd.th_n:
         # released within th_n of leaving its rest: nothing was carried (a box that jumped)
         return None, "not carried: released as soon as it left its rest"
