@@ -311,7 +311,7 @@ class SkillKind(NodeKind):
         cls = registry.get(node.skill)
         for problem in checker.check_params(cls, node.params):
             where = f"{path}.params.{problem.port}" if problem.port else f"{path}.params"
-            if problem.port is None and f"{path}.params" not in checker.problems.lines:
+            if problem.port is None and checker.problems.own_line(f"{path}.params") is None:
                 where = path
             checker.error(where, f"{node.skill} {node.name!r}: {problem.message}")
         checker.check_declared_objects(cls, node.params, path, node)

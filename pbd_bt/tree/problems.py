@@ -35,21 +35,40 @@ class ProblemLog:
     def __init__(self, file: str | None, lines: Mapping[str, int] | None = None):
         self.file = file
         self.lines: dict[str, int] = dict(lines or {})
+        # path -> a mapping read from YAML (key -> (key line, value)): the lines of its keys,
+        # looked up when a problem is reported instead of stored one by one while reading
+        self.maps: dict[str, Mapping[str, tuple[int, object]]] = {}
         self.incomplete: set[str] = set()
         self.broken_subtrees: set[str] = set()
         self.problems: list[ValidationError] = []
         self._seen: set[tuple[object, str]] = set()
 
+    def own_line(self, path: str) -> int | None:
+        """The line recorded for exactly ``path`` (None if none is)."""
+        line = self.lines.get(path)
+        if line is not None or not self.maps:
+            return line
+        cut = len(path)
+        while cut >= 0:  # keys may hold dots (object names): try every split
+            cut = path.rfind(".", 0, cut)
+            entries = self.maps.get(path[:cut] if cut >= 0 else "")
+            if entries is not None:
+                found = entries.get(path[cut + 1:])
+                if found is not None:
+                    return found[0]
+        return None
+
     def line(self, path: str | None) -> int | None:
         """The line of ``path`` or of its nearest enclosing path that has one."""
         while path:
-            if path in self.lines:
-                return self.lines[path]
+            line = self.own_line(path)
+            if line is not None:
+                return line
             cut = max(path.rfind("."), path.rfind("["))
             if cut <= 0:
                 break
             path = path[:cut]
-        return self.lines.get(path) if path else None
+        return self.own_line(path) if path else None
 
     def error(self, path: str | None, message: str, *, line: int | None = None,
               expected: str | None = None) -> None:

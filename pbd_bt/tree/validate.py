@@ -184,7 +184,7 @@ class TreeValidator:
         if depth > MAX_DEPTH:
             self.error(path, f"tree nested deeper than {MAX_DEPTH} levels")
             return
-        kind = self.kinds.of(node) if is_node(node) else None
+        kind = self.kinds.of(node)  # registered types are node types (see is_node)
         if kind is None:
             self.error(path, f"not a tree node of a registered kind: {type(node).__name__}")
             return
@@ -193,7 +193,7 @@ class TreeValidator:
             if name is not None:  # a missing name was reported by the reader
                 self.error(f"{path}.name", f"bad node name {name!r}: use letters, digits and _ "
                                            f"(not starting with a digit, at most 128 characters)")
-            elif path not in problems.lines:
+            elif problems.own_line(path) is None:
                 self.error(path, f"{node.kind} node without a name")
         elif name in self.names:
             self.error(f"{path}.name", f"duplicate node name {name!r} (first used at "
@@ -501,7 +501,7 @@ def normalise_tree(spec: TreeSpec, registry: Any = None, kinds: KindRegistry | N
         return prov
 
     def fix(node: Any) -> Any:
-        kind = kinds.of(node) if is_node(node) else None
+        kind = kinds.of(node)  # registered types are node types (see is_node)
         if kind is None:
             return node
         node = map_children(node, fix)

@@ -142,14 +142,8 @@ class YamlReader:
                                           f"(allowed: {', '.join(allowed)})", line=key_line)
 
     def mark(self, path: str, entries: Mapping[str, tuple[int, YNode]]) -> None:
-        lines = self.problems.lines
-        if not path:
-            for key, (key_line, _) in entries.items():
-                lines[key] = key_line
-            return
-        prefix = path + "."
-        for key, (key_line, _) in entries.items():
-            lines[prefix + key] = key_line
+        """The lines of ``entries``' keys are those of ``path.key`` (looked up on a problem)."""
+        self.problems.maps[path] = entries
 
     def plain(self, y: YNode, *, allow_list: bool = True) -> tuple[bool, Any]:
         """A scalar, or a list of scalars (returned as a tuple)."""
@@ -286,10 +280,8 @@ class YamlReader:
                                  f"{', '.join(keys)}; got a {y.kind}")
             return None
         entries = y.value
-        lines, prefix, kind_set = problems.lines, path + ".", self._kind_set
-        for key, (key_line, _) in entries.items():  # self.mark(path, entries)
-            lines[prefix + key] = key_line
-        found: Any = kind_set.intersection(entries)
+        problems.maps[path] = entries  # self.mark(path, entries)
+        found: Any = self._kind_set.intersection(entries)
         if len(found) > 1:
             found = [k for k in keys if k in entries]  # named in the registry's order
         if not found:
@@ -336,10 +328,9 @@ class YamlReader:
             problems.error(path, "provenance must be a mapping")
             return None
         values: dict[str, Any] = {}
-        lines, prefix = problems.lines, path + "."
         before = len(problems.problems)
-        for key, (key_line, value) in y.value.items():  # also self.keys() and self.mark()
-            lines[prefix + key] = key_line
+        problems.maps[path] = y.value  # self.mark(path, y.value)
+        for key, (key_line, value) in y.value.items():  # and self.keys()
             if key not in _PROVENANCE_SET:
                 problems.error(None, f"unknown key {key!r} in provenance "
                                      f"(allowed: {', '.join(PROVENANCE_KEYS)})", line=key_line)
@@ -396,7 +387,7 @@ class YamlReader:
 def parse_tree_yaml(text: str, path: str | None = None, *, kinds: KindRegistry | None = None
                     ) -> tuple[TreeSpec | None, ProblemLog]:
     """Read YAML into a spec without registry checks: ``(spec or None, problems)``; the log
-    holds the line map (``problems.lines``) and the shape problems found."""
+    holds the lines (``problems.line(path)``) and the shape problems found."""
     problems = ProblemLog(path)
     if not isinstance(text, str):
         problems.error(None, "tree text must be a string")
