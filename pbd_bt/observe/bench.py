@@ -5,6 +5,11 @@ proposals when the model is there, detector boxes) and without it (``pipeline_no
 Uses a real clip from the development data when it is there (a person at a table: the hand model
 does its real work); without it, a synthetic 640x480 clip (the hand model's timing is then for
 frames without hands, which the figures say under ``clip``).
+
+Wall-clock rates move with whatever else runs on the cores, so every figure has a CPU-time twin
+(``*_cpu_ms``: CPU time of all the process's threads per frame or call, ``time.process_time``),
+which other load changes far less; ``load_average`` (1 min, before and after) says how busy the
+machine was, and ``threads`` the intra-op threads of the ONNX models and OpenCV.
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ def _localizer() -> str | None:
 
 
 def bench_observe(quick: bool = False) -> dict[str, Any]:
+    import cv2
+
     from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands, MediaPipePose
     from pbd_bt.observe.backends.onnx_detector import OnnxDetector
     frames, src = _clip()
@@ -61,12 +68,16 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = {"clip": src, "frames": n, "resolution": "640x480"}
     reps = 1 if quick else 3
 
-    def fps_of(fn) -> float:
-        runs = []
+    out["load_average"] = [round(os.getloadavg()[0], 2)]
+
+    def fps_of(fn, key: str) -> float:
+        runs, cpu = [], []
         for _ in range(reps):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             fn()
             runs.append(n / (time.perf_counter() - t))
+            cpu.append(1000.0 * (time.process_time() - c) / n)
+        out[key.replace("_fps", "_cpu_ms")] = round(statistics.median(cpu), 2)
         return round(statistics.median(runs), 1)
 
     backends = {"hands_mediapipe_lite_fps": MediaPipeHands, "pose_mediapipe_fps": MediaPipePose}
@@ -77,7 +88,7 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
         b = make()
         f = b.detect if hasattr(b, "detect") else b.process
         f(frames[0])  # warm-up (model load)
-        out[name] = fps_of(lambda: [f(x) for x in frames])
+        out[name] = fps_of(lambda: [f(x) for x in frames], name)
         if hasattr(b, "close"):
             b.close()
     loc = _localizer()
@@ -87,13 +98,11 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
         H, W = frames[0].shape[:2]
         crop = np.array([W / 2 - 120, H / 2 - 120, W / 2 + 120, H / 2 + 120])
         lz.propose(frames[0], crop)
-        out["localizer_crop_fps"] = fps_of(lambda: [lz.propose(x, crop) for x in frames])
+        out["localizer_crop_fps"] = fps_of(lambda: [lz.propose(x, crop) for x in frames], "localizer_crop_fps")
         lz.close()
     if model:
         import tempfile
         from dataclasses import replace
-
-        import cv2
 
         from pbd_bt.observe.perception_config import PerceptionConfig
         from pbd_bt.observe.video import observe_video
@@ -105,12 +114,22 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
             if loc:
                 on = replace(on, discovery=replace(on.discovery, localizer=loc))
             for key, cfg in (("pipeline_no_discovery_fps", off), ("pipeline_discovery_fps", on)):
-                runs = []
+                runs, cpu = [], []
                 for _ in range(reps):
                     demo = observe_video(d, cfg, progress=False, fps=30.0)
                     runs.append(float(demo.meta.get("processing_fps", 0.0)))
+                    cpu.append(float(demo.meta["processing_cpu_ms_per_frame"]))
                 out[key] = round(statistics.median(runs), 1)
+                out[key.replace("_fps", "_cpu_ms")] = round(statistics.median(cpu), 2)
+            out["discovery_cpu_ms"] = round(out["pipeline_discovery_cpu_ms"] - out["pipeline_no_discovery_cpu_ms"], 2)
+            # discovery's own stages (wall ms a frame, last run)
+            out["discovery_stage_ms"] = {k: round(1000.0 * v / n, 2)
+                                         for k, v in demo.meta["discovery"]["timing_s"].items()}
             out["discovery_sources"] = list(demo.meta["discovery"]["sources"])
             out["discovered_objects"] = sorted(demo.meta["discovery"]["objects"])
-    out["cores"] = os.cpu_count()
+    from pbd_bt.observe.backends import cores
+    out["cores"] = cores()
+    out["threads"] = {"detector_in_pipeline": max(1, cores() // 2), "localizer": 1, "opencv": cv2.getNumThreads(),
+                      "onnxruntime_spinning": False}
+    out["load_average"].append(round(os.getloadavg()[0], 2))
     return out
