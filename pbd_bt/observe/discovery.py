@@ -955,10 +955,15 @@ class ObjectDiscovery:
                 # carried only where moving with the hand explains its pixels clearly better
                 # than resting does; at rest (or where the two look alike: a plain surface) the
                 # carry stops and the rest fill takes over
-                if moved is None or (still is not None and still[1] and still[2] <= moved[2] + cfg.carry_margin):
-                    best = None
-                else:
+                still_ok = still is not None and still[1]
+                if moved is not None and not (still_ok and still[2] <= moved[2] + cfg.carry_margin):
                     best = moved[:2]
+                elif still_ok and np.abs(d).max() * k <= max(1.0, cfg.carry_search * max(
+                        prev_box[2] - prev_box[0], prev_box[3] - prev_box[1]) * k):
+                    # the hand hardly moved: the two hypotheses coincide; it rests in the hand
+                    best = still[:2]
+                else:
+                    best = None
                 if best is None:
                     break
                 b, ok = best
