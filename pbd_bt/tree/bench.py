@@ -1,11 +1,14 @@
 """``pbd-bt bench compile``: compile + validate time for a 20-action sequence, and loading +
-validating its YAML tree file (libyaml C parser; goal 5 ms), medians of repeats."""
+validating its YAML tree file (libyaml composed in C; goal 5 ms), medians of repeats; the baseline
+in the same run is PyYAML's C loader (``yaml.CSafeLoader``) only loading the same text."""
 
 from __future__ import annotations
 
 import statistics
 import time
 from typing import Any
+
+import yaml
 
 
 def twenty_actions():
@@ -46,6 +49,9 @@ def bench_compile(quick: bool = False) -> dict[str, Any]:
 
     spec = compile_actions(seq, registry=reg).spec
     text = dumps_tree(spec, reg)
+    load_cpu = med(lambda: loads_tree(text, registry=reg), time.process_time)
+    # baseline in the same run: PyYAML's C loader only loading the same text (no lines, no checks)
+    pyyaml_cpu = med(lambda: yaml.load(text, Loader=yaml.CSafeLoader), time.process_time)
     return {
         "actions": len(seq.actions),
         "compile_and_validate_ms": round(med(lambda: compile_actions(seq, registry=reg)), 2),
@@ -54,8 +60,9 @@ def bench_compile(quick: bool = False) -> dict[str, Any]:
         "yaml_dump_ms": round(med(lambda: dumps_tree(spec, reg)), 2),
         "yaml_load_validate_ms": round(med(lambda: loads_tree(text, registry=reg)), 2),
         # CPU time of the same: what the code costs, less what a busy machine adds
-        "yaml_load_validate_cpu_ms": round(med(lambda: loads_tree(text, registry=reg),
-                                               time.process_time), 2),
+        "yaml_load_validate_cpu_ms": round(load_cpu, 2),
+        "pyyaml_c_load_cpu_ms": round(pyyaml_cpu, 2),
+        "yaml_load_validate_vs_pyyaml_c_load": round(load_cpu / pyyaml_cpu, 3),
         "yaml_bytes": len(text.encode()),
         "yaml_goal_ms": 5,
         "goal_ms": 50,
