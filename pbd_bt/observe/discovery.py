@@ -98,6 +98,10 @@ class DiscoveryConfig:
     # -- proposals -------------------------------------------------------------------------------
     localizer: str | None = None     # the Mobile Object Localizer ONNX file (proposals need it)
     propose_every: int = 3           # run the localizer every N-th frame (per hand)
+    #: run the localizer in a worker thread while the motion model works on the same frame
+    #: (onnxruntime releases the GIL: on 2 cores it leaves the main thread's path); False: in
+    #: line. The same inputs either way, so the same results
+    parallel_proposals: bool = True
     crop_scale: float = 3.0          # crop side (x hand size)
     crop_ahead: float = 0.4          # crop centre ahead of the hand centre, towards the fingers (x hand size)
     max_crop_fraction: float = 0.4   # proposals larger than this fraction of the crop are the scene, not an object
@@ -240,6 +244,10 @@ class ObjectDiscovery:
         self._decoded: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._pending: tuple | None = None  # the row look() saw, until add_detections()
         self.timing = {"motion": 0.0, "proposals": 0.0, "track": 0.0}
+        self._pool = None
+        if self.localizer is not None and "proposals" in cfg.sources and cfg.parallel_proposals:
+            from concurrent.futures import ThreadPoolExecutor
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pbd-localizer")
         self._k3 = np.ones((3, 3), np.uint8)
         self._k9 = np.ones((9, 9), np.uint8)
 
@@ -456,6 +464,9 @@ class ObjectDiscovery:
         small = cv2.resize(frame, self.wsize, interpolation=cv2.INTER_AREA) if self.scale < 1 else frame
         regions = [x for x in (HandRegion.from_candidate(c, self.scale) for c in hands) if x is not None]
         full = [x for x in (HandRegion.from_candidate(c, 1.0) for c in hands) if x is not None]
+        propose = "proposals" in cfg.sources and self.localizer is not None and row % cfg.propose_every == 0
+        # the localizer's crops need only the frame and the hands: in its worker thread meanwhile
+        job = self._pool.submit(self._timed_proposals, frame, full) if propose and self._pool is not None else None
         hand, arm = self._masks(regions)
         self._store(row, small, cv2.bitwise_or(hand, arm))
         cands: list[tuple[str, int, np.ndarray, float]] = []   # (source, hand, frame box, score)
@@ -463,11 +474,19 @@ class ObjectDiscovery:
         if "motion" in cfg.sources:
             cands += [("motion", k, b / self.scale, 0.5) for k, b in mot]
         self.timing["motion"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        if "proposals" in cfg.sources and self.localizer is not None and row % cfg.propose_every == 0:
-            cands += [("proposals", k, b, s) for k, b, s in self._proposals(frame, full)]
-        self.timing["proposals"] += time.perf_counter() - t0
+        if propose:
+            # "proposals" counts the localizer's own time, wherever it ran
+            found = job.result() if job is not None else self._timed_proposals(frame, full)
+            cands += [("proposals", k, b, s) for k, b, s in found]
         self._pending = (row, small, full, hand, arm, cands)
+
+    def _timed_proposals(self, frame: np.ndarray, full: Sequence[HandRegion]) -> list[tuple[int, np.ndarray, float]]:
+        import time
+        t0 = time.perf_counter()
+        try:
+            return self._proposals(frame, full)
+        finally:
+            self.timing["proposals"] += time.perf_counter() - t0
 
     def add_detections(self, row: int, detections: Detections | None) -> None:
         """Finish the row :meth:`look` saw: the detector's boxes (None: it did not run), the
@@ -1147,5 +1166,8 @@ class ObjectDiscovery:
         return [round(float(v), 4) for v in np.mean(hs, axis=0)]
 
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
         if self.localizer is not None and hasattr(self.localizer, "close"):
             self.localizer.close()

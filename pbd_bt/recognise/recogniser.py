@@ -491,6 +491,38 @@ def _hold_start(fd: FrameData, ep: Episode, d: ActionDef) -> Action | None:
     return Action(d.name, ep.hand, ep.obj, None, int(start), int(end), round(conf, 3), tuple(cons))
 
 
+def _put_down_at_end(fd: FrameData, ep: Episode) -> int | None:
+    """A hold that lasts to the clip's last frame whose object was lifted and is back down on
+    the table by then: its underside came down by at least the rise a pick needs and ends no
+    higher than where it rested before the pick (plus half that rise), on the table (C11) over
+    the last th_n frames - a place whose release the clip does not show. Returns the frame it
+    reached that level (the place's start), else None."""
+    n = fd.n
+    if ep.lifted_at is None or not ep.starts_at_rest or ep.end < n - 1:
+        return None
+    need = fd.rise_for(ep.obj)
+    if lower_height(fd, ep.obj, ep.lifted_at, n - 1) < need:
+        return None
+    settle = max(2, fd.th_n // 2)
+    under = fd.underside_height(ep.obj)
+    before = under[max(ep.start - settle, 0):ep.start + settle + 1]
+    before = before[np.isfinite(before)]
+    tail = under[n - settle:]
+    tail = tail[np.isfinite(tail)]
+    if not len(before) or not len(tail):
+        return None
+    end_level = float(np.median(tail))
+    if end_level > float(np.median(before)) + 0.5 * need:
+        return None
+    if fd.eval('C11', o=ep.obj)[n - fd.th_n:].mean() < 0.5:
+        return None
+    with np.errstate(invalid="ignore"):
+        high = np.nonzero(under[ep.lifted_at:] > end_level + 0.5 * need)[0]
+    if not len(high):
+        return None
+    return int(min(ep.lifted_at + high[-1] + 1, n - fd.th_n))
+
+
 def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, str | None]:
     """Place: the object stops moving with the hand (not C9), rests on the table (C11), and the
     hand leaves it (C6, C8). A hand that lingers beside the object after putting it down is
@@ -501,6 +533,10 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
     last_motion = ep.start + int(moving[-1]) if len(moving) else ep.end
     release = min(ep.end, max(last_motion, ep.settled_at) + fd.th_n)
     if release >= n - 1:
+        down = _put_down_at_end(fd, ep)
+        if down is not None:
+            return Action(d.name, ep.hand, ep.obj, None, down, n - 1, 0.6,
+                          tuple(d.object.constraint_ids("object")) + ("C11", "release_not_seen")), None
         return None, "demonstration ends while holding"
     if ep.lifted_at is not None and ep.settled_at <= ep.lifted_at and ep.end >= n - 1:
         # the hand is at the object to the last frame, and the object never left the place it
