@@ -10,6 +10,7 @@ rejected with file and line. Plain scalars are typed here, as YAML 1.1 (PyYAML's
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from collections.abc import Mapping
 from typing import Any, Sequence as Seq
@@ -47,6 +48,7 @@ _NULL_WORDS = frozenset({"~", "null", "Null", "NULL"})
 _BOOL_WORDS = frozenset({"yes", "Yes", "YES", "no", "No", "NO", "true", "True", "TRUE", "false",
                          "False", "FALSE", "on", "On", "ON", "off", "Off", "OFF"})
 _NUMBER_START = frozenset("-+0123456789.")
+_SIMPLE_FLOAT = re.compile(r"[0-9]+\.[0-9]+\Z")
 
 
 def _plain_scalar(value: str) -> Any:
@@ -59,6 +61,13 @@ def _plain_scalar(value: str) -> Any:
         return _CONSTRUCTOR.bool_values[value.lower()]
     if value[0] not in _NUMBER_START:
         return value
+    # the usual numbers (frames, counts, 0.5) without the resolver's regexes; YAML 1.1 reads a
+    # leading 0 as octal and allows '_', which go the long way
+    if value.isascii():
+        if value.isdigit() and (value[0] != "0" or len(value) == 1):
+            return int(value)
+        if _SIMPLE_FLOAT.match(value):
+            return float(value)
     tag = _RESOLVER.resolve(yaml.ScalarNode, value, (True, False))
     try:
         if tag == _TAG + "int":
