@@ -222,6 +222,13 @@ class SimJob:
                                                   **self._metrics()))
         return JobResult(JobStatus.RUNNING, message=self.phase, metrics={"phase": self.phase})
 
+    def stand_targets(self) -> list[Any]:
+        """For a mobile robot's "where to stand" step: the points this job must reach
+        (:func:`pbd_bt.execute.sim.robots.stand.reach_targets` of its parameters); none: the
+        robot stays where it is."""
+        from pbd_bt.execute.sim.robots.stand import reach_targets
+        return reach_targets(self.world, self.params)
+
     def stand_probes(self, base: Pose, target: str) -> list[tuple[Pose, ...]] | None:
         """For a mobile robot's "where to stand" step: TCP pose chains (world) of which one,
         solved by IK in turn from ``base`` (each seeded by the last), shows that this job can do

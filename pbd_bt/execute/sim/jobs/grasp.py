@@ -180,6 +180,12 @@ class GraspJob(SimJob):
     the fingers closed at. OBJECT_LOST if it is off the table.
     """
 
+    def stand_targets(self) -> list:
+        """Nothing to reach when the object is already in the hand (the job succeeds at once)."""
+        if self.world.held is not None and self.world.held == self.params.get("object"):
+            return []
+        return super().stand_targets()
+
     def run(self):
         w = self.world
         name = self.object_param()

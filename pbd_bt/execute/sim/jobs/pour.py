@@ -123,11 +123,36 @@ class PourJob(SimJob):
                 or target not in self.env.objects or self.env.objects[str(src)].geometry.interior is None \
                 or self.env.objects[target].geometry.interior is None:
             return None
-        tilt, _, _ = self._asked_tilt(str(src))
-        cands = self._candidates(str(src), target, [tilt], float(self.param("pour_height")),
-                                 base_xy=np.asarray(base.p[:2]))[:STAND_PROBES]
+        src = str(src)
+        env = self.env
+        so, do = env.objects[src], env.objects[target]
+        spose, dpose = so.pose(), do.pose()
+        tilt, _, _ = self._asked_tilt(src)
+        lip_h = float(self.param("pour_height"))
+        dirs = self._lip_directions(src)
+        angles = self._sides(spose, dpose, np.asarray(base.p[:2]))
+        yaw_now = yaw_of(spose.q)
+        # The candidates' order of :meth:`_candidates` (its cost), from the source's yaw alone:
+        # the pour geometry only for the best few (it is what costs), kept for the next stand.
+        scored = []
+        for i, dl in enumerate(dirs):
+            for k, a in enumerate(angles):
+                yaw = math.atan2(-math.sin(a), -math.cos(a)) - math.atan2(dl[1], dl[0])
+                dyaw = abs((yaw - yaw_now + math.pi) % (2 * math.pi) - math.pi)
+                scored.append((dyaw + 0.05 * (k % 5) + 0.5 * i + (0.5 if k >= 15 else 0.0), i, a))
+        scored.sort(key=lambda c: c[0])
+        hand_pts = gripper_points(w.grasp_in_tcp, float(np.sum(env.qpos()[env.dof:])), w.robot)
+        memo = self.__dict__.setdefault("_probe_geo", {})
         g_inv = w.grasp_in_tcp.inv()
-        return [(geo.poses[0] * g_inv, geo.poses[-1] * g_inv) for _, _, geo in cands]
+        out = []
+        for _, i, a in scored[:STAND_PROBES]:
+            key = (src, target, i, round(a, 4), round(tilt, 4))
+            if key not in memo:
+                memo[key] = pour_poses(so.geometry, spose, do.geometry, dpose, dirs[i], a, tilt,
+                                       lip_above_rim=lip_h, carried_points=hand_pts)
+            geo = memo[key]
+            out.append((geo.poses[0] * g_inv, geo.poses[-1] * g_inv))
+        return out
 
     def _sides(self, spose: Any, dpose: Any, base_xy: np.ndarray | None = None) -> list[float]:
         """Sides of the target (angles about its axis, rad) to pour from, best first: toward the

@@ -286,7 +286,17 @@ class StandPlanner:
         from pbd_bt.execute.world import FailureReason
 
         for attempt in range(MAX_STANDS):
-            yield from self.prepare(job)
+            try:
+                yield from self.prepare(job)
+            except JobFailed as f:
+                # the base cannot get to the chosen stand (no stow, the sweep hits something):
+                # another stand may do (the arm, if it moved, only stowed upright)
+                if f.reason is not FailureReason.NO_PATH or attempt == MAX_STANDS - 1:
+                    raise
+                self.reject_last()
+                self.log.append({"job": job.skill, "leaf": self.world.current_leaf, "rejected": f.reason.value,
+                                 "message": f.message[:160]})
+                continue
             moves = job.metrics.get("motions", 0)
             try:
                 return (yield from job.run())
@@ -305,7 +315,7 @@ class StandPlanner:
         from pbd_bt.execute.world import FailureReason
 
         w = self.world
-        targets = reach_targets(w, job.params)
+        targets = job.stand_targets()
         if not targets:
             return
         self._job = job
@@ -320,6 +330,7 @@ class StandPlanner:
             goal = job.timed_plan(self.choose, targets)
         except OutOfReach as e:
             raise JobFailed(FailureReason.OUT_OF_REACH, f"{job.skill}: {e}") from None
+        self._last = (goal, targets)  # rejected if the base cannot get there
         yield from self.drive(job, goal)
         self._last = (w.env.base_pose, targets)
         self._look(targets)
@@ -398,9 +409,10 @@ class StandPlanner:
         """Joint paths that bring the arm into a configuration from which the base can follow the
         route ``pts`` without the arm (or what it holds) hitting anything. Empty hand: the rest
         configuration. Holding an object: it stays upright all the way (a container of particles
-        spills on a free joint-space motion), pulled in above the base and raised (upright
-        carrying lines, :meth:`~pbd_bt.execute.sim.jobs.base.SimJob.carry_plan`); the rest
-        configuration only if the joint path there keeps it upright too. NO_PATH if none."""
+        spills on a free joint-space motion): lifted straight up above every other object's top,
+        else pulled in in front of the torso (upright carrying lines,
+        :meth:`~pbd_bt.execute.sim.jobs.base.SimJob.carry_plan`); the rest configuration only if
+        the joint path there keeps it upright too. NO_PATH if none."""
         from pbd_bt.execute.sim.jobs.base import JobFailed
         from pbd_bt.execute.world import FailureReason
 
@@ -411,10 +423,19 @@ class StandPlanner:
             tcp = w.env.tcp_pose()
             base = w.env.base_pose
             R = quat_to_mat(base.q)
-            for fwd, up in ((0.45, 0.10), (0.35, 0.15), (0.55, 0.10), (0.40, 0.25)):
+            # Lifted straight up until its bottom clears every other object's top (nothing on the
+            # table is in the way of the sweep then); else pulled in in front of the torso.
+            held = w.env.objects[w.held]
+            lo, _ = held.geometry.local_aabb()
+            bottom = float(held.pose().p[2] + lo[2])  # carried upright
+            tops = [o.pose().p[2] + o.geometry.height for n, o in w.env.objects.items() if n != w.held]
+            dz = max(max(tops + [0.0]) + 0.05 - bottom, 0.03)
+            goals = [Pose.from_pq([tcp.p[0], tcp.p[1], float(tcp.p[2]) + d], tcp.q) for d in (dz, dz + 0.08)]
+            for fwd, up in ((0.45, dz), (0.35, dz + 0.08), (0.55, dz)):
                 p = np.asarray(base.p) + R @ np.array([fwd, 0.0, 0.0])
-                goal = Pose.from_pq([p[0], p[1], float(tcp.p[2]) + up], tcp.q)
-                segs, _ = job.carry_plan(q_arm, tcp, goal)
+                goals.append(Pose.from_pq([p[0], p[1], float(tcp.p[2]) + up], tcp.q))
+            for goal in goals:
+                segs, _ = job.carry_plan(q_arm, tcp, goal, thorough=False)
                 if segs is not None and self._sweep_free(pts, segs[-1][-1]):
                     return segs
         res = job.timed_plan(pl.plan, q_arm, pl.home)
