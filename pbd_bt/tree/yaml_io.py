@@ -19,7 +19,7 @@ import yaml
 
 from pbd_bt.errors import InputError, ValidationError
 from pbd_bt.fileio import write_text_atomic
-from pbd_bt.tree import libyaml_compose
+import pbd_bt.tree.libyaml_compose as libyaml_compose
 from pbd_bt.tree.kinds import KindRegistry, Shape, default_kinds
 from pbd_bt.tree.libyaml_compose import YNode
 from pbd_bt.tree.problems import ProblemLog, TreeValidationError
