@@ -267,14 +267,19 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     # load on shared cores, where the wall-clock rate is not
     c_start = time.process_time()
     row = 0
+    it = iter(src)
+    # the next frame is decoded in a worker thread while this one is processed (OpenCV releases
+    # the GIL while decoding): decoding leaves the main thread's path; "decode" times the wait
+    reader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pbd-decode")
     try:
-        it = iter(src)
+        ahead = reader.submit(next, it, None)
         while max_frames is None or row < max_frames:
             t0 = time.perf_counter()
-            frame = next(it, None)
+            frame = ahead.result()  # a decoding error (InputError) is raised here, as before
             timing["decode"] += time.perf_counter() - t0
             if frame is None:
                 break
+            ahead = reader.submit(next, it, None)
             fut = pool.submit(run_det, frame) if pool is not None and row % cfg.detect_every == 0 else None
             cands: list[HandCandidate] = []
             if hb is not None and row % cfg.hand_every == 0:
@@ -320,6 +325,9 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
             row += 1
             bar.update(1)
     finally:
+        reader.shutdown(wait=True)
+        if hasattr(it, "close"):
+            it.close()  # releases the video capture now, not at garbage collection
         bar.close()
         if pool is not None:
             pool.shutdown(wait=True)
