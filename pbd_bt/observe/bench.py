@@ -56,6 +56,70 @@ def _localizer() -> str | None:
     return str(p) if p.is_file() else None
 
 
+class _ThreadCPU:
+    """CPU seconds per thread of this process between enter and exit, from Linux's
+    ``/proc/self/task`` sampled every 50 ms (a thread that ends loses at most its last 50 ms);
+    ``per_thread()`` is empty where there is no such file system."""
+
+    def __enter__(self) -> "_ThreadCPU":
+        import threading
+        self.tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        self.start = self._read()
+        self.seen: dict[int, tuple[str, float]] = dict(self.start)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        import threading
+        self.own = threading.get_native_id()
+        while not self._stop.wait(0.05):
+            self.seen.update(self._read())
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.seen.update(self._read())
+
+    def _read(self) -> dict[int, tuple[str, float]]:
+        out: dict[int, tuple[str, float]] = {}
+        try:
+            tids = os.listdir("/proc/self/task")
+        except OSError:
+            return out
+        for t in tids:
+            try:
+                with open(f"/proc/self/task/{t}/stat") as f:
+                    st = f.read()
+                with open(f"/proc/self/task/{t}/comm") as f:
+                    name = f.read().strip()
+            except OSError:  # the thread ended meanwhile
+                continue
+            fields = st[st.rindex(")") + 2:].split()
+            out[int(t)] = (name, (int(fields[11]) + int(fields[12])) / self.tick)  # utime + stime
+        return out
+
+    def per_thread(self) -> dict[int, tuple[str, float]]:
+        return {t: (name, cpu - self.start.get(t, (name, 0.0))[1]) for t, (name, cpu) in self.seen.items()
+                if t != getattr(self, "own", None)}
+
+
+def idle_estimate(per_thread: dict[int, tuple[str, float]], main: int, n: int, n_cores: int) -> tuple[float, float] | None:
+    """(frames/s on idle cores, main path CPU ms a frame) from the CPU time of each thread: the main
+    thread waits for the hand model's graph threads (``mediapipe*``), so those are one chain with
+    it; every other thread (detector, localizer, decoding) runs beside it. The run cannot be
+    shorter than that chain, the busiest other thread, or all CPU time spread over the cores: an
+    optimistic bound where nothing else waits, independent of other load on the machine."""
+    if main not in per_thread or n <= 0:
+        return None
+    chain = sum(c for t, (name, c) in per_thread.items() if t == main or name.startswith("mediapipe"))
+    side = max([c for t, (name, c) in per_thread.items() if t != main and not name.startswith("mediapipe")] or [0.0])
+    total = sum(c for _, c in per_thread.values())
+    t = max(chain, side, total / max(1, n_cores))
+    return (round(n / t, 1) if t > 0 else float("inf")), round(1000.0 * chain / n, 2)
+
+
 def bench_observe(quick: bool = False) -> dict[str, Any]:
     import cv2
 
@@ -113,14 +177,26 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
             on = PerceptionConfig(detector=model)
             if loc:
                 on = replace(on, discovery=replace(on.discovery, localizer=loc))
+            import threading
+
+            from pbd_bt.observe.backends import cores
+            main = threading.get_native_id()
             for key, cfg in (("pipeline_no_discovery_fps", off), ("pipeline_discovery_fps", on)):
-                runs, cpu = [], []
+                runs, cpu, est = [], [], []
                 for _ in range(reps):
-                    demo = observe_video(d, cfg, progress=False, fps=30.0)
+                    with _ThreadCPU() as tc:
+                        demo = observe_video(d, cfg, progress=False, fps=30.0)
                     runs.append(float(demo.meta.get("processing_fps", 0.0)))
                     cpu.append(float(demo.meta["processing_cpu_ms_per_frame"]))
+                    e = idle_estimate(tc.per_thread(), main, n, cores())
+                    if e is not None:
+                        est.append(e)
                 out[key] = round(statistics.median(runs), 1)
                 out[key.replace("_fps", "_cpu_ms")] = round(statistics.median(cpu), 2)
+                if est:
+                    # the whole observe_video call (its model loading included): conservative
+                    out[key.replace("_fps", "_idle_fps_estimate")] = statistics.median(e[0] for e in est)
+                    out[key.replace("_fps", "_main_path_cpu_ms")] = statistics.median(e[1] for e in est)
             out["discovery_cpu_ms"] = round(out["pipeline_discovery_cpu_ms"] - out["pipeline_no_discovery_cpu_ms"], 2)
             # discovery's own stages (wall ms a frame, last run)
             out["discovery_stage_ms"] = {k: round(1000.0 * v / n, 2)
