@@ -105,17 +105,18 @@ class _ThreadCPU:
                 if t != getattr(self, "own", None)}
 
 
-def idle_estimate(per_thread: dict[int, tuple[str, float]], main: int, n: int, n_cores: int) -> tuple[float, float] | None:
+def idle_estimate(per_thread: dict[int, tuple[str, float]], main: int, n: int, n_cores: int,
+                  total: float) -> tuple[float, float] | None:
     """(frames/s on idle cores, main path CPU ms a frame) from the CPU time of each thread: the main
     thread waits for the hand model's graph threads (``mediapipe*``), so those are one chain with
     it; every other thread (detector, localizer, decoding) runs beside it. The run cannot be
-    shorter than that chain, the busiest other thread, or all CPU time spread over the cores: an
-    optimistic bound where nothing else waits, independent of other load on the machine."""
+    shorter than that chain, the busiest other thread, or all its CPU time (``total`` s, all
+    threads) spread over the cores: an optimistic bound where nothing else waits, independent of
+    other load on the machine."""
     if main not in per_thread or n <= 0:
         return None
     chain = sum(c for t, (name, c) in per_thread.items() if t == main or name.startswith("mediapipe"))
     side = max([c for t, (name, c) in per_thread.items() if t != main and not name.startswith("mediapipe")] or [0.0])
-    total = sum(c for _, c in per_thread.values())
     t = max(chain, side, total / max(1, n_cores))
     return (round(n / t, 1) if t > 0 else float("inf")), round(1000.0 * chain / n, 2)
 
@@ -184,11 +185,13 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
             for key, cfg in (("pipeline_no_discovery_fps", off), ("pipeline_discovery_fps", on)):
                 runs, cpu, est = [], [], []
                 for _ in range(reps):
+                    c0 = time.process_time()
                     with _ThreadCPU() as tc:
                         demo = observe_video(d, cfg, progress=False, fps=30.0)
+                    c1 = time.process_time()
                     runs.append(float(demo.meta.get("processing_fps", 0.0)))
                     cpu.append(float(demo.meta["processing_cpu_ms_per_frame"]))
-                    e = idle_estimate(tc.per_thread(), main, n, cores())
+                    e = idle_estimate(tc.per_thread(), main, n, cores(), c1 - c0)
                     if e is not None:
                         est.append(e)
                 out[key] = round(statistics.median(runs), 1)
