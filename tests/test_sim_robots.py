@@ -1,6 +1,8 @@
 """Robots as plugins (:mod:`pbd_bt.execute.sim.robots`): the registry with a robot from a test
 plugin, the Fetch's torso in its plans, a reach that needs the Fetch's base to move, and a typed
-failure for an object no stand-off reaches. Fixed seeds; about a minute on 2 cores."""
+failure for an object no stand-off reaches; the Fetch's relocation (a full cup stowed upright to
+drive, drives not counted by the tree's timeouts) and a retried pour whose goal already holds.
+Fixed seeds; about a minute and a half on 2 cores."""
 
 from __future__ import annotations
 
@@ -195,6 +197,38 @@ def test_fetch_drives_holding_the_can_upright_and_drives_are_not_manipulation_ti
     assert w.relocation_s - r0 == pytest.approx(w.sim_time - t0) and w.sim_time - t0 > 3.0
     assert w.timeout_clock() == pytest.approx(w.sim_time - w.relocation_s)
     assert job.manipulation_time() == pytest.approx(0.0, abs=1e-9)
+
+
+def test_fetch_stows_a_full_cup_upright_to_drive():
+    from pbd_bt.execute.sim.jobs.base import CARRY_MAX_TILT, tilt_of
+    from pbd_bt.execute.sim.pouring import count_inside
+    from pbd_bt.execute.sim.world import SimWorld
+
+    w = SimWorld(SCENES / "kitchen.yaml", 10, robot="fetch")
+    res = run_job(w, "grasp", object="blue_cup")
+    assert res.status is JobStatus.SUCCESS, res.message
+    cup = w.env.objects["blue_cup"]
+    full = int(count_inside(w.env.particle_positions("blue_cup"), cup.geometry, cup.pose()).sum())
+    assert full == w.initial_particles["blue_cup"]
+    # A stand across the table's corner, facing the pot: the cup, held as grasped, would sweep
+    # through the pot on the way in (the arm must be stowed first).
+    pot = np.asarray(w.env.objects["pot"].pose().p[:2])
+    goal = min(w.stand.candidates(pot), key=lambda c: float(np.linalg.norm(np.asarray(c.p[:2]) - [0.0, 0.74])))
+    route = w.stand.route(w.env.base_pose, goal)
+    assert not w.stand._sweep_free(route, w.env.qpos()[: w.env.dof])
+    job = w.start("pour", {"object": "blue_cup", "target": "pot"})
+    phases, tilts = set(), []
+    for _ in w.stand.drive(job, goal):
+        phases.add(job.phase)
+        tilts.append(tilt_of(cup.pose().q))
+    job.cancel()
+    # Expect: stowed, then driven; the cup upright all the way and still full
+    assert {"stow", "drive"} <= phases and job.metrics["motions"] >= 1
+    assert max(tilts) <= CARRY_MAX_TILT, np.degrees(max(tilts))
+    assert int(count_inside(w.env.particle_positions("blue_cup"), cup.geometry, cup.pose()).sum()) == full
+    assert np.linalg.norm(w.env.base_q()[:2] - np.asarray(goal.p[:2])) < 5e-3
+    # Expect: the stow counts as relocation too (not as manipulation time)
+    assert job.metrics["relocation_s"] > job.metrics["base_drive_s"] > 0
 
 
 def test_timeouts_read_the_manipulation_clock():

@@ -9,8 +9,10 @@ Else stand-off candidates beside the table are scored:
   corners' legs), at the description's stand-off distances from the edge, facing the table,
   turned toward the targets' centroid;
 * feasible: for every target, an IK solution (torso and arm, the table and the robot itself
-  collision-free) for a horizontal grasp from the robot's side at the object's mid-height or
-  a grasp from above its top (:meth:`StandPlanner.reaches`);
+  collision-free) for one of the object's grasps, the held object upright on its spot or above
+  the target, or a hand beside / above it (:meth:`StandPlanner.reaches`); a job may ask for
+  more (:meth:`~pbd_bt.execute.sim.jobs.base.SimJob.stand_probes`: a pour, both ends of one of
+  its tilts);
 * best: the most of the scene's other objects reachable too (later jobs then need no drive),
   then targets near 70 % of the reach and a short drive.
 
@@ -20,7 +22,10 @@ moved rejects that stand and runs again from the next best (:meth:`StandPlanner.
 around the table, along the ring, in toward the new stand; each leg a straight planar line
 (x, y, yaw) timed by TOPP-RA under the base's limits and tracked by the base joints' PD drives.
 The arm keeps its configuration while the base drives; if the arm (or what it holds) would hit
-something on the way, it first moves to its rest configuration. The head looks at the targets.
+something on the way, it is stowed first, a held object kept upright (:meth:`StandPlanner._stow_paths`).
+Stowing and driving are *relocation*: their time is added to ``world.relocation_s``, which the
+tree's timeouts and the job's budget do not count (:class:`~pbd_bt.execute.sim.world.ManipulationClock`).
+The head looks at the targets.
 
 World frame as in :mod:`pbd_bt.execute.sim.env` (table top z = 0); m, s, rad.
 """
