@@ -658,7 +658,7 @@ class ObjectDiscovery:
         found: list[dict[str, Any]] = []
         parts = []
         for inst, tr in tracks.items():
-            parts += self._split(inst, tr, observed.get(inst, []))
+            parts += self._rejoin(self._split(inst, tr, observed.get(inst, [])), offset)
         for inst, tr, obs in parts:
             rows = np.array([r for r, _ in obs], int)
             if len(rows) < cfg.min_rows:
@@ -857,6 +857,30 @@ class ObjectDiscovery:
             box = np.full_like(tr.box, np.nan)
             box[lo:hi + 1] = tr.box[lo:hi + 1]
             out.append((f"{inst}.{k}", ObjectTrack(f"{inst}.{k}", tr.label, box, tr.score), obs[a:b]))
+        return out
+
+    def _rejoin(self, parts: list[tuple[str, ObjectTrack, list]], offset: np.ndarray) -> list[tuple[str, ObjectTrack, list]]:
+        """Undo a cut whose later part was never seen where it stood (no footprint change at
+        its first row, never still) and which goes on where the earlier part ended (the next
+        observed row, overlapping boxes): an object lifted out from behind the hand grows as more
+        of it shows, and in the air it has no footprint of its own - it is the earlier part's
+        object carried on, not a new one."""
+        if len(parts) < 2:
+            return parts
+        out = [parts[0]]
+        for inst, tr, obs in parts[1:]:
+            pinst, ptr, pobs = out[-1]
+            rows = np.array([r for r, _ in obs], int)
+            prow = int(pobs[-1][0]) if pobs else -10
+            ok = len(rows) and np.isfinite(tr.box[rows[0]]).all() and np.isfinite(ptr.box[prow]).all()
+            if ok and rows[0] - prow <= self.cfg.tracker.max_gap and \
+                    _inter(tr.box[rows[0]], ptr.box[prow]) > 0 and self._first_rest(tr.box, rows, offset) is None:
+                box = ptr.box.copy()
+                have = np.isfinite(tr.box).all(axis=1)
+                box[have] = tr.box[have]
+                out[-1] = (pinst, ObjectTrack(pinst, ptr.label, box, ptr.score), pobs + obs)
+                continue
+            out.append((inst, tr, obs))
         return out
 
     def _first_rest(self, box: np.ndarray, rows: np.ndarray, offset: np.ndarray) -> int | None:
