@@ -474,11 +474,11 @@ class ObjectDiscovery:
         if "motion" in cfg.sources:
             cands += [("motion", k, b / self.scale, 0.5) for k, b in mot]
         self.timing["motion"] += time.perf_counter() - t0
-        if propose:
-            # "proposals" counts the localizer's own time, wherever it ran
-            found = job.result() if job is not None else self._timed_proposals(frame, full)
-            cands += [("proposals", k, b, s) for k, b, s in found]
-        self._pending = (row, small, full, hand, arm, cands)
+        if propose and job is None:
+            job = self._timed_proposals(frame, full)  # in line: the list itself
+        # "proposals" counts the localizer's own time, wherever it ran; its boxes are joined in
+        # add_detections, so it also works while the main thread waits for the detector
+        self._pending = (row, small, full, hand, arm, cands, job)
 
     def _timed_proposals(self, frame: np.ndarray, full: Sequence[HandRegion]) -> list[tuple[int, np.ndarray, float]]:
         import time
@@ -495,8 +495,11 @@ class ObjectDiscovery:
         cfg = self.cfg
         if self._pending is None or self._pending[0] != row:
             raise ValueError(f"add_detections({row}) without look({row}) first")
-        _, small, full, hand, arm, cands = self._pending
+        _, small, full, hand, arm, cands, job = self._pending
         self._pending = None
+        if job is not None:
+            found = job if isinstance(job, list) else job.result()
+            cands += [("proposals", k, b, s) for k, b, s in found]
         t0 = time.perf_counter()
         if "detector" in cfg.sources and detections is not None:
             for i in range(len(detections)):
