@@ -38,8 +38,9 @@ def perceived():
     """clip -> (frames, hand candidates per frame, detections per even frame), computed on first use."""
     cache: dict = {}
 
-    def get(name: str):
-        if name not in cache:
+    def get(name: str, read: int | None = None):
+        key = (name, read)
+        if key not in cache:
             video = require_shared(CLIPS / f"{name}.mp4")
             require_shared(YOLOX)
             from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
@@ -50,22 +51,23 @@ def perceived():
             frames, cands, dets = [], [], {}
             with contextlib.redirect_stderr(io.StringIO()):
                 for i, f in enumerate(open_frames(video)):
-                    if i >= READ.get(name, 10 ** 6):
+                    if i >= (read or READ.get(name, 10 ** 6)):
                         break
                     frames.append(f)
                     cands.append(hands.process(f))
                     if i % 2 == 0:
                         dets[i] = det.detect(f)
             hands.close()
-            cache[name] = (frames, cands, dets)
-        return cache[name]
+            cache[key] = (frames, cands, dets)
+        return cache[key]
     return get
 
 
-def discover(perceived, name: str, sources: tuple[str, ...], rows: range | None = None, **cfg):
+def discover(perceived, name: str, sources: tuple[str, ...], rows: range | None = None, read: int | None = None,
+             **cfg):
     """Discovered objects alone (no detector tracks to merge into) and the meta record."""
     from pbd_bt.observe.discovery import DiscoveryConfig, ObjectDiscovery
-    frames, cands, dets = perceived(name)
+    frames, cands, dets = perceived(name, read)
     if "proposals" in sources:
         require_shared(LOCALIZER)
     rows = rows or range(len(frames))
@@ -230,3 +232,52 @@ def test_observe_cli_refuses_unknown_discovery_source(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pbd_bt.cli", "observe", str(tmp_path), "--discovery-sources",
                         "motion,magic"], capture_output=True, text=True)
     assert r.returncode == 2 and "unknown discovery source" in r.stderr
+
+
+#: the baseball cap hung on the coat-rack peg, swinging there after the hand let go (~frame 100)
+CAP_HUNG = (115, [1142, 295, 1395, 728])
+#: the mustard bottle of dexycb_seq7 on the table under the hand, and held up at the last frame
+MUSTARD = {"rest": (45, [400, 280, 473, 445]), "lifted": (57, [460, 120, 575, 305])}
+
+
+def test_object_left_on_a_peg_is_refound_where_the_hand_left_it(perceived):
+    """After its last tracked row (the hand lets go) the cap is re-found by its appearance near
+    where it was hung, although it swings: the rows after the release lie on the hanging cap."""
+    objs, meta = discover(perceived, "c2dex_cap_3", ("motion", "proposals", "detector"), read=132)
+    frame, label = CAP_HUNG
+    hits = on_object(objs, frame, label)
+    assert hits, {k: o.box[frame].tolist() for k, o in objs.items()}
+    rec = meta["objects"][hits[0]]
+    assert rec["refound_rows"] >= 10, rec
+    box = objs[hits[0]].box
+    assert np.isfinite(box[105:132]).all(), "the cap stays found to the clip's end"
+    # re-found rows are observations (scored), not a rest hypothesis
+    assert np.isfinite(objs[hits[0]].score[frame])
+
+
+def test_object_lifted_out_from_behind_the_hand_is_followed_to_the_last_frame(perceived):
+    """The bottle's box grows as it comes out from behind the hand (the track is cut there);
+    in the air it has no footprint of its own, so the later part continues the earlier one: one
+    object, on the bottle at rest under the hand and on the bottle held up at the end."""
+    objs, _ = discover(perceived, "dexycb_seq7", ("motion", "proposals", "detector"))
+    f0, rest = MUSTARD["rest"]
+    f1, lifted = MUSTARD["lifted"]
+    both = set(on_object(objs, f0, rest)) & set(on_object(objs, f1, lifted))
+    assert both, {k: (o.box[f0].tolist(), o.box[f1].tolist()) for k, o in objs.items()}
+
+
+#: the potted succulent of orion_llama resting on the table before the pick, and set into the
+#: llama vase, the hand still holding it there
+SUCCULENT = {"rest": (25, [315, 273, 348, 326]), "in_vase": (90, [193, 263, 235, 320])}
+
+
+def test_object_is_carried_with_the_hand_beyond_what_the_sources_saw(perceived):
+    """The sources see the succulent only while it moves (rows 40-72); before, the hand closes on
+    it at rest, after, the hand holds it still in the vase. Followed with the hand (resting in
+    it where the hand hardly moves), appearance-checked, the track covers both."""
+    objs, meta = discover(perceived, "orion_llama", ("motion", "proposals", "detector"))
+    (f0, rest), (f1, vase) = SUCCULENT["rest"], SUCCULENT["in_vase"]
+    both = set(on_object(objs, f0, rest)) & set(on_object(objs, f1, vase))
+    assert both, {k: (o.box[f0].tolist(), o.box[f1].tolist()) for k, o in objs.items()}
+    rec = meta["objects"][sorted(both)[0]]
+    assert min(rec["carried_rows"]) > 0, rec

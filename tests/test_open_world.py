@@ -106,6 +106,50 @@ def test_clip_ending_while_holding_still_reports_the_pick_and_pour(ontology):
     assert "ends_holding" in next(a for a in acts if a.action == "pick").constraints
 
 
+def _replay(demo, idx):
+    """The demonstration's frames ``idx`` (a frame index repeated: hand and objects held still)."""
+    from pbd_bt.observe.demonstration import HandTrack, ObjectTrack
+    idx = np.asarray(idx)
+    hands = {k: HandTrack(k, h.position[idx], None if h.box is None else h.box[idx]) for k, h in demo.hands.items()}
+    objs = {k: ObjectTrack(k, o.label, o.box[idx], None if o.score is None else o.score[idx])
+            for k, o in demo.objects.items()}
+    return demo.with_(frames=np.arange(len(idx)), hands=hands, objects=objs)
+
+
+# phase bounds of the scripted pick-and-place at 30 fps without a pour (pbd_bt.synth.streams):
+# reach 24-53, lift 54-77 (to 1 unit above its rest), carry 78-107 and back 108-137, lowered
+# onto its rest 138-161, retreat from 162
+CARRYING, DOWN = 90, 161
+
+
+def test_clip_ending_with_the_object_held_still_in_the_air_gives_no_place(ontology):
+    """Hand and object still at the end look like a release (no motion, the hand beside it);
+    an object that was lifted and never brought down, the hand never leaving it, is held."""
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
+    demo, _ = make_demo(Script(pour=False, distractor_label=None))
+    held = _replay(demo, list(range(CARRYING + 1)) + [CARRYING] * 30)  # stops mid-carry, 1 s still
+    acts = recognise(held, ontology).sequence.actions
+    assert [a.action for a in acts] == ["pick"], [(a.action, a.start_frame, a.end_frame) for a in acts]
+
+
+def test_clip_ending_with_the_object_put_back_down_but_still_held_gives_its_place(ontology):
+    """Lowered back onto the table by the last frame, the hand still on it: a place whose
+    release the clip does not show (lower confidence, says so)."""
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
+    demo, _ = make_demo(Script(pour=False, distractor_label=None))
+    down = _replay(demo, list(range(DOWN + 1)) + [DOWN] * 3)
+    acts = recognise(down, ontology).sequence.actions
+    assert [a.action for a in acts] == ["pick", "place"], [a.action for a in acts]
+    place = acts[1]
+    assert "release_not_seen" in place.constraints and place.confidence <= 0.6
+    assert place.start_frame >= 130 and place.end_frame == len(down.frames) - 1
+    # still in the air at the end (the carry back not finished): no place
+    mid = _replay(demo, list(range(120)) + [119] * 3)
+    assert "place" not in [a.action for a in recognise(mid, ontology).sequence.actions]
+
+
 # -- pour without orientation (motion capture) ---------------------------------------------------
 
 def test_pour_without_orientation_on_a_motion_capture_take(ontology):
