@@ -175,7 +175,7 @@ def register(sub) -> None:
     g.add_argument("--detect-every", type=cliargs.positive_int(10_000), help="run the object detector on every N-th frame (default 2; the tracker interpolates between)")
     g.add_argument("--hand-every", type=cliargs.positive_int(10_000), help="run the hand model on every N-th frame (default 1)")
     g.add_argument("--hand-width", type=cliargs.number(32, 16384, integer=True), help="downscale frames to this width for the hand model")
-    g.add_argument("--threads", type=cliargs.positive_int(256), help="detector onnxruntime threads (default: half the cores, at least 1)")
+    g.add_argument("--threads", type=cliargs.positive_int(256), help="detector onnxruntime threads (default: half the cores, 1 to 2)")
     g.add_argument("--view", choices=["frontal", "egocentric", "mirrored"],
                    help="camera view, for hands without a side label (default frontal)")
     g.add_argument("--mirrored", action="store_true", help="the video is mirrored (selfie camera)")

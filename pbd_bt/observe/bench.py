@@ -208,7 +208,10 @@ def bench_observe(quick: bool = False) -> dict[str, Any]:
             out["discovered_objects"] = sorted(demo.meta["discovery"]["objects"])
     from pbd_bt.observe.backends import cores
     out["cores"] = cores()
-    out["threads"] = {"detector_in_pipeline": max(1, cores() // 2), "localizer": 1, "opencv": cv2.getNumThreads(),
+    from pbd_bt.observe.perception_config import PerceptionConfig
+    from pbd_bt.observe.video import detector_threads
+    out["threads"] = {"detector_in_pipeline": detector_threads(PerceptionConfig()), "localizer": 1,
+                      "opencv": cv2.getNumThreads(),
                       "onnxruntime_spinning": False}
     out["load_average"].append(round(os.getloadavg()[0], 2))
     return out

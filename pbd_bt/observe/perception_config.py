@@ -43,7 +43,7 @@ class PerceptionConfig:
     mirrored: bool = False            # the video is mirrored (selfie camera)
     class_filter: str = "ontology"    # keep classes the ontology knows (+ dining table) | all
     require_hands: bool = True        # no hand in any frame is an error
-    threads: int | None = None        # detector's onnxruntime intra-op threads (default: half the cores, >= 1)
+    threads: int | None = None        # detector's onnxruntime intra-op threads (default: half the cores, 1-2)
     tracker: TrackerConfig = field(default_factory=lambda: TrackerConfig(max_gap=8, smooth=3))
     hand_sides: HandSideConfig = field(default_factory=HandSideConfig)
     #: class-agnostic discovery of handled objects (:mod:`pbd_bt.observe.discovery`); off: only

@@ -175,6 +175,13 @@ def detector_conf(cfg: PerceptionConfig) -> float:
     return cfg.conf if low is None else min(cfg.conf, low)
 
 
+def detector_threads(cfg: PerceptionConfig) -> int:
+    """The detector's onnxruntime intra-op threads: ``cfg.threads``, else half the cores (at most 2,
+    at least 1) - it works in its own thread while the hand model and discovery run on the main
+    one, so on 2 cores one thread each keeps them from oversubscribing the cores."""
+    return cfg.threads or max(1, min(2, cores() // 2))
+
+
 def _merge_pose(hands: list[HandCandidate], pose: list[HandCandidate], diag: float) -> list[HandCandidate]:
     """Add pose wrists that are not already a hand the hand model found (same wrist within 8 %)."""
     out = list(hands)
@@ -235,10 +242,8 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     elif detector is not None:
         det = detector
     else:
-        # the detector works in its own thread while the hand model (and discovery) run on the
-        # main one: by default it gets half the cores, so the two do not oversubscribe them
         det = make_detector(cfg.detector, classes=cfg.classes, layout=cfg.layout, conf=detector_conf(cfg),
-                            nms_iou=cfg.nms_iou, threads=cfg.threads or max(1, cores() // 2))
+                            nms_iou=cfg.nms_iou, threads=detector_threads(cfg))
     keep, filter_desc = (lambda label: True), "none"
     classifier = det is not None and getattr(det, "name", "").startswith("onnx:")
     if classifier:
