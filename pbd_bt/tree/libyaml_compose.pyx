@@ -151,6 +151,13 @@ cdef inline str _text(const char *value):
     return PyUnicode_DecodeUTF8(value, len(value), "replace")
 
 
+cdef object _refuse(char *anchor, char *tag, int line):
+    if anchor != NULL:
+        raise Rejected(f"YAML anchors (&{_text(anchor)}) are not allowed in tree files", line)
+    raise Rejected(f"YAML tags are not allowed in tree files (found {_text(tag)!r}); tree files "
+                   f"are plain data", line)
+
+
 cdef object _raise_parser_error(yaml_parser_t *parser):
     if parser.error == YAML_MEMORY_ERROR:
         raise MemoryError("libyaml ran out of memory")
@@ -228,12 +235,8 @@ def compose(str text, object plain_scalar, int depth_limit, object nokey, object
                 if etype == YAML_SCALAR_EVENT:
                     anchor = <char *>event.data.scalar.anchor
                     tag = <char *>event.data.scalar.tag
-                    if anchor != NULL:
-                        raise Rejected(f"YAML anchors (&{_text(anchor)}) are not allowed in tree "
-                                       f"files", line)
-                    if tag != NULL:
-                        raise Rejected(f"YAML tags are not allowed in tree files (found "
-                                       f"{_text(tag)!r}); tree files are plain data", line)
+                    if anchor != NULL or tag != NULL:
+                        _refuse(anchor, tag, line)
                     value = PyUnicode_DecodeUTF8(<char *>event.data.scalar.value,
                                                  event.data.scalar.length, "strict")
                     # A plain scalar that starts with none of the characters YAML 1.1's implicit
@@ -273,12 +276,8 @@ def compose(str text, object plain_scalar, int depth_limit, object nokey, object
                     else:
                         anchor = <char *>event.data.sequence_start.anchor
                         tag = <char *>event.data.sequence_start.tag
-                    if anchor != NULL:
-                        raise Rejected(f"YAML anchors (&{_text(anchor)}) are not allowed in tree "
-                                       f"files", line)
-                    if tag != NULL:
-                        raise Rejected(f"YAML tags are not allowed in tree files (found "
-                                       f"{_text(tag)!r}); tree files are plain data", line)
+                    if anchor != NULL or tag != NULL:
+                        _refuse(anchor, tag, line)
                     if depth >= depth_limit:
                         raise Rejected("nesting too deep", line)
                     frame = _Frame.__new__(_Frame)
