@@ -1061,13 +1061,19 @@ class ObjectDiscovery:
                 break
             c0 = ref_box + np.tile(offset[r] - offset[last], 2) * k
             best, best_ch = None, 2.0
-            for dy in range(-s, s + 1, step):
-                for dx in range(-s, s + 1, step):
+            # coarse grid over the window, then the neighbours of its best position
+            coarse = max(1, 2 * step)
+            offs = [(dx, dy) for dy in range(-s, s + 1, coarse) for dx in range(-s, s + 1, coarse)]
+            for rnd in (0, 1):
+                for dx, dy in offs:
                     x0, y0 = int(round(c0[0] + dx)), int(round(c0[1] + dy))
                     b = np.array([x0, y0, x0 + w, y0 + h], float)
                     ch, vis = self._patch_change(ref, self._patch(T, b))
                     if vis >= cfg.min_footprint_visible and ch < best_ch:
-                        best, best_ch = b, ch
+                        best, best_ch, at = b, ch, (dx, dy)
+                if best is None or coarse == 1:
+                    break
+                offs = [(at[0] + ex, at[1] + ey) for ey in (-step, 0, step) for ex in (-step, 0, step) if ex or ey]
             if best is None or best_ch >= cfg.carry_ref_change:
                 break
             hb = self.hand_boxes.get(r, np.zeros((0, 4)))
