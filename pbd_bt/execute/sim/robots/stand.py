@@ -444,12 +444,21 @@ class StandPlanner:
                 if segs is not None and self._sweep_free(pts, segs[-1][-1]):
                     return segs
         res = job.timed_plan(pl.plan, q_arm, pl.home)
-        if res.status != "ok" or res.path is None:
+        home_ok = res.status == "ok" and res.path is not None
+        if home_ok and (w.held is None or job.timed_plan(job.tilt_ok, res.path)):
+            return [res.path]
+        if w.held is not None:
+            # Last: lifted higher still (a straight line up may be out of reach at one height
+            # and within it at another: the torso rises too).
+            for d in (dz + 0.16, dz + 0.24):
+                goal = Pose.from_pq([tcp.p[0], tcp.p[1], float(tcp.p[2]) + d], tcp.q)
+                segs, _ = job.carry_plan(q_arm, tcp, goal, thorough=False)
+                if segs is not None and self._sweep_free(pts, segs[-1][-1]):
+                    return segs
+        if not home_ok:
             raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base")
-        if w.held is not None and not job.timed_plan(job.tilt_ok, res.path):
-            raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base with "
-                                                   f"{w.held} upright")
-        return [res.path]
+        raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base with "
+                                               f"{w.held} upright")
 
     def _drive(self, job: Any, goal: Pose) -> Generator[None, None, None]:
         from pbd_bt.execute.sim.jobs.base import JobFailed
