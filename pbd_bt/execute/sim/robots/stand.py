@@ -455,6 +455,19 @@ class StandPlanner:
                 segs, _ = job.carry_plan(q_arm, tcp, goal, thorough=False)
                 if segs is not None and self._sweep_free(pts, segs[-1][-1]):
                     return segs
+            # A motion of one joint that keeps the object upright (e.g. a lifting torso moves it
+            # straight up, whatever the arm's configuration): half-way or all the way to a limit.
+            for j in range(len(q_arm)):
+                for frac in (0.5, 1.0):
+                    for lim in (pl.hi[j], pl.lo[j]):
+                        qg = q_arm.copy()
+                        qg[j] += frac * (lim - q_arm[j])
+                        if abs(qg[j] - q_arm[j]) < 1e-3:
+                            continue
+                        path = np.array([q_arm, qg])
+                        if job.timed_plan(job.tilt_ok, path) and job.timed_plan(pl.path_free, path) \
+                                and self._sweep_free(pts, qg):
+                            return [path]
         if not home_ok:
             raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base")
         raise JobFailed(FailureReason.NO_PATH, f"{job.skill}: cannot stow the arm to drive the base with "
