@@ -150,6 +150,44 @@ def test_clip_ending_with_the_object_put_back_down_but_still_held_gives_its_plac
     assert "place" not in [a.action for a in recognise(mid, ontology).sequence.actions]
 
 
+def test_object_let_go_inside_a_container_and_lost_from_view_is_placed_into_it(ontology):
+    """Carried over a bowl, lowered into its box, let go and not seen again (it fell in): a
+    drop into the container (support "container"), not an unseen rest; the same release with the
+    object lost from view away from any container is no place."""
+    from pbd_bt.observe.demonstration import HandTrack, ObjectTrack
+    from pbd_bt.recognise.recogniser import recognise
+    from pbd_bt.synth.streams import Script, make_demo
+    demo, _ = make_demo(Script(pour=False, distractor_label=None))
+    n0 = 108                                  # carried to above the bowl by frame 107
+    idx = np.r_[np.arange(n0), np.full(50, n0 - 1)]
+    cup, bowl, hand = (demo.objects["cup_1"].box[idx].copy(), demo.objects["bowl_1"].box[idx].copy(),
+                       demo.hands["right"].position[idx].copy())
+
+    def drop(into: np.ndarray):
+        c, h = cup.copy(), hand.copy()
+        centre = 0.5 * (into[:2] + into[2:])
+        half = 0.5 * (cup[n0 - 1, 2:] - cup[n0 - 1, :2])
+        grip = hand[n0 - 1] - 0.5 * (cup[n0 - 1, :2] + cup[n0 - 1, 2:])
+        for i in range(8):                    # lowered into the box over 8 frames, then let go
+            t = (i + 1) / 8
+            at = (1 - t) * 0.5 * (cup[n0 - 1, :2] + cup[n0 - 1, 2:]) + t * centre
+            c[n0 + i] = np.r_[at - half, at + half]
+            h[n0 + i] = at + grip
+        c[n0 + 8:] = np.nan                   # fell in: not seen again
+        away = np.linspace(0, 1, 30)[:, None]
+        h[n0 + 8:n0 + 38] = (1 - away) * h[n0 + 7] + away * (h[n0 + 7] + [0.0, -300.0])
+        h[n0 + 38:] = h[n0 + 37]
+        objs = {"cup_1": ObjectTrack("cup_1", "cup", c, None), "bowl_1": ObjectTrack("bowl_1", "bowl", bowl, None)}
+        return demo.with_(frames=np.arange(len(idx)), hands={"right": HandTrack("right", h, None)}, objects=objs)
+
+    acts = recognise(drop(bowl[0]), ontology).sequence.actions
+    assert [a.action for a in acts] == ["pick", "place"], [a.action for a in acts]
+    assert "container" in acts[1].constraints and "C6" not in acts[1].constraints
+    beside = bowl[0] + np.array([400.0, -150.0, 400.0, -150.0])   # in the air beside the bowl
+    acts = recognise(drop(beside), ontology).sequence.actions
+    assert "place" not in [a.action for a in acts], [a.action for a in acts]
+
+
 # -- pour without orientation (motion capture) ---------------------------------------------------
 
 def test_pour_without_orientation_on_a_motion_capture_take(ontology):

@@ -491,6 +491,33 @@ def _hold_start(fd: FrameData, ep: Episode, d: ActionDef) -> Action | None:
     return Action(d.name, ep.hand, ep.obj, None, int(start), int(end), round(conf, 3), tuple(cons))
 
 
+def _dropped_into(fd: FrameData, obj: str, release: int) -> str | None:
+    """The object that affords ``contain`` whose box holds most (>= 70 %) of ``obj``'s box where
+    it was let go (its last th_n/2 boxes from th_n before the release on), else None."""
+    n = fd.n
+    box = fd.boxes[obj]
+    rows = [r for r in range(max(0, release - fd.th_n), n) if np.isfinite(box[r]).all()]
+    if not rows:
+        return None
+    rows = rows[-max(2, fd.th_n // 2):]
+    best, best_in = None, 0.0
+    for p, info in fd.scene.objects.items():
+        if p == obj or not info.affords("contain"):
+            continue
+        pb = fd.boxes[p]
+        d = box.shape[1] // 2
+        fr = []
+        for r in rows:
+            if not np.isfinite(pb[r]).all():
+                continue
+            lo, hi = np.maximum(box[r, :d], pb[r, :d]), np.minimum(box[r, d:], pb[r, d:])
+            inter = float(np.prod(np.clip(hi - lo, 0, None)))
+            fr.append(inter / max(float(np.prod(box[r, d:] - box[r, :d])), 1e-9))
+        if len(fr) * 2 >= len(rows) and np.median(fr) >= 0.7 and np.median(fr) > best_in:
+            best, best_in = p, float(np.median(fr))
+    return best
+
+
 def _put_down_at_end(fd: FrameData, ep: Episode) -> int | None:
     """A hold that lasts to the clip's last frame whose object was lifted and is back down on
     the table by then: its underside came down by at least the rise a pick needs and ends no
@@ -569,9 +596,27 @@ def _hold_end(fd: FrameData, ep: Episode, d: ActionDef) -> tuple[Action | None, 
         seen = np.isfinite(fd.demo.objects[ep.obj].box[after]).all(axis=1)
         if score is not None:
             seen &= np.isfinite(score[after])
-        if not (far.any() or min_run(gone, fd.th_n).any()) or seen.mean() < 0.5:
+        left = far.any() or min_run(gone, fd.th_n).any()
+        if not left and seen.mean() < 0.5:
+            # the object is not seen after the release, so C6 cannot be measured: the hand
+            # leaves where it was last seen instead
+            box = fd.boxes[ep.obj]
+            last = [r for r in range(release, -1, -1) if np.isfinite(box[r]).all()][:1]
+            if last:
+                b = box[last[0]]
+                k = box.shape[1] // 2
+                hp = fd.hands[ep.hand][look][:, :k]
+                gap = np.linalg.norm(np.maximum(np.maximum(b[:k] - hp, hp - b[k:]), 0), axis=1)
+                with np.errstate(invalid="ignore"):
+                    left = bool(min_run(gap > fd.th_d_for(ep.hand), fd.th_n).any())
+        if left and seen.mean() < 0.5 and _dropped_into(fd, ep.obj, release) is not None:
+            # let go inside a container's box (a bin, a bowl) and lost from view there: it
+            # fell or tipped in - a drop into the container, not a rest on a visible support
+            support, on = "container", np.full(1, 0.5)
+        elif not left or seen.mean() < 0.5:
             return None, "object is not on the table after release (C11) and not seen resting on a support"
-        support, on = "support", np.full(1, 0.5)
+        else:
+            support, on = "support", np.full(1, 0.5)
     conf = 0.6 + 0.4 * float(on.mean())
     if far.any():
         cons.append("C6")
