@@ -54,6 +54,15 @@ overlap it (IoU >= ``name_iou`` on at least ``name_min_votes`` rows, scores >=
 already made is that track (no second instance): it extends that track before its first and
 after its last row (a lifted object the detector stops seeing).
 
+Beyond the rows the sources saw, a discovered object (and a detector track it is) is followed
+on the stored frames: before its first and after its last row it either rests or moves with the
+hand touching it (*carry fill*: the box moved by the hand's displacement where that explains its
+pixels clearly better than resting, appearance-checked, so an object the hand leaves behind is not
+dragged along), and after its last row it is *re-found* by its appearance near where the hand left
+it (a cap swinging on a peg); a track cut where its box grew is joined again when the later part
+has no footprint of its own (lifted out from behind the hand); and a small object inside a much
+larger detector box is not that box's object.
+
 Everything is computed on frames downscaled to ``work_width`` px; boxes are returned in the
 frame's pixels.
 """
