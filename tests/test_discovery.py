@@ -281,3 +281,49 @@ def test_object_is_carried_with_the_hand_beyond_what_the_sources_saw(perceived):
     assert both, {k: (o.box[f0].tolist(), o.box[f1].tolist()) for k, o in objs.items()}
     rec = meta["objects"][sorted(both)[0]]
     assert min(rec["carried_rows"]) > 0, rec
+
+
+#: orion_place_chip_bag: the trousers beside the left hand, which hangs still at the thigh while
+#: the right hand moves the chip bag (frame 25); labelled by hand
+TROUSERS = (25, [372, 320, 446, 448])
+
+
+def test_surroundings_of_a_still_hand_are_no_object(perceived):
+    # cloth under a hand that rests on the thigh shifts and wrinkles (motion beside the hand, a
+    # changed footprint), but the hand does not move: a hand moves what it handles only by moving
+    objs, meta = discover(perceived, "orion_place_chip_bag", ("motion", "proposals", "detector"))
+    frame, box = TROUSERS
+    assert on_object(objs, frame, box) == [], meta["objects"]
+    assert any(str(why).startswith("the hand at it did not move") for why in meta["rejected_tracks"].values()), \
+        meta["rejected_tracks"]
+
+
+#: taco_seq6: the left hand holding the wheel, half behind it (frame 20; labelled by hand); the
+#: lite hand model sees it on few frames of the clip's start
+WHEEL_HAND = (20, [425, 330, 595, 445])
+
+
+def test_lost_hand_search_finds_the_hand_behind_the_wheel():
+    video = require_shared(CLIPS / "taco_seq6.mp4")
+    from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
+    from pbd_bt.observe.video import LostHandSearch, open_frames
+    lite = MediaPipeHands()
+    search = LostHandSearch(MediaPipeHands(model_complexity=1), search_every=2, diag=float(np.hypot(1280, 938)))
+    lite_hits = found_hits = fewer = 0
+    with contextlib.redirect_stderr(io.StringIO()):
+        for i, f in enumerate(open_frames(video)):
+            if i > 30:
+                break
+            c = lite.process(f)
+            fewer += len(c) < 2
+            both = search.add(i, f, c)
+            assert len(both) <= 2 and both[:len(c)] == c  # the first model's hands are kept as they are
+            if i >= 12:
+                lite_hits += any(overlaps(h.box, WHEEL_HAND[1]) or overlaps(WHEEL_HAND[1], h.box) for h in c)
+                found_hits += any(overlaps(h.box, WHEEL_HAND[1]) or overlaps(WHEEL_HAND[1], h.box) for h in both)
+    lite.close()
+    search.close()
+    # the wheel hand moves a little over frames 12-30: the labelled box of frame 20 holds it there
+    assert lite_hits <= 3 and found_hits >= 12, (lite_hits, found_hits)
+    # the second model runs only where the first found fewer than two hands
+    assert search.frames <= fewer

@@ -693,6 +693,7 @@ class ObjectDiscovery:
                     continue
             touched = 0
             sizes = []
+            at_hand = []  # centre of the hand at it, relative to the scene, on the rows it touched
             for r in rows:
                 hb = self.hand_boxes.get(int(r), np.zeros((0, 4)))
                 if len(hb):
@@ -702,6 +703,7 @@ class ObjectDiscovery:
                     if gaps[j] <= cfg.reach * sz[j]:
                         touched += 1
                         sizes.append(sz[j])
+                        at_hand.append(0.5 * (hb[j, :2] + hb[j, 2:]) - offset[r])
             if touched < cfg.min_hand_rows:
                 rejected[inst] = "no hand at it"
                 continue
@@ -709,6 +711,14 @@ class ObjectDiscovery:
             travel = float(np.max(np.linalg.norm(c - c[0], axis=1)))
             if travel < cfg.min_travel * float(np.median(sizes)):
                 rejected[inst] = f"did not move with a hand (travel {travel:.0f} px)"
+                continue
+            # a hand moves what it handles only by moving itself: beside a hand that holds still
+            # what "moves" is its surroundings deforming or shifting (cloth under a resting hand,
+            # a sleeve), not an object it carries (the same least travel, for the hand at it)
+            at_hand = np.array(at_hand)
+            hand_travel = float(np.max(np.linalg.norm(at_hand - at_hand[0], axis=1)))
+            if hand_travel < cfg.min_travel * float(np.median(sizes)):
+                rejected[inst] = f"the hand at it did not move (hand travel {hand_travel:.0f} px)"
                 continue
             # what changed where it stood: its first footprint once it has left, its last one
             # before it came (hands and arms masked out in both frames)

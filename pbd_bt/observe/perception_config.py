@@ -31,6 +31,10 @@ def _plain(v: Any) -> Any:
 class PerceptionConfig:
     hands: str = "mediapipe"          # mediapipe | mediapipe-full | colour:CONFIG.yaml | none
     pose: str = "fallback"            # fallback: Pose only where Hands found no hand | on | off
+    #: a second hand model (mediapipe's full one) where the lite one found fewer than two hands
+    #: (:class:`~pbd_bt.observe.video.LostHandSearch`): mediapipe-full | off
+    lost_hands: str = "mediapipe-full"
+    lost_hands_every: int = 2         # ... searching on every N-th such frame until it follows a hand
     detector: str | None = None       # None: YOLOX-Nano from the model cache | MODEL.onnx | colour:CFG | none
     classes: str | None = None        # class-name file for the detector
     layout: str = "auto"              # ONNX output layout (auto | yolox | yolov5 | yolov8 | end2end)
@@ -58,7 +62,9 @@ class PerceptionConfig:
             raise ValueError(f"pose must be one of {POSE_MODES}, got {self.pose!r}")
         if self.class_filter not in CLASS_FILTERS:
             raise ValueError(f"class_filter must be one of {CLASS_FILTERS}, got {self.class_filter!r}")
-        if self.detect_every < 1 or self.hand_every < 1:
+        if self.lost_hands not in ("mediapipe-full", "off"):
+            raise ValueError(f"lost_hands must be mediapipe-full or off, got {self.lost_hands!r}")
+        if self.detect_every < 1 or self.hand_every < 1 or self.lost_hands_every < 1:
             raise ValueError("detect_every and hand_every must be >= 1")
 
     def with_(self, **changes: Any) -> "PerceptionConfig":

@@ -191,6 +191,43 @@ def _merge_pose(hands: list[HandCandidate], pose: list[HandCandidate], diag: flo
     return out[:2] if len(out) > 2 else out
 
 
+class LostHandSearch:
+    """A second, stronger hand model (mediapipe Hands' *full* landmark model) for the hands the
+    first one (lite) loses - a hand half behind the object it holds, seen edge-on or blurred.
+
+    It runs only on frames where the first model found fewer than two hands: on every such frame
+    while it follows a hand the first model does not see, else on every ``search_every``-th one
+    (a hand out of view stays out for a while: a search a few times a second finds it a few
+    frames late, at a fraction of the model's cost on clips where one hand is never in view).
+    Its hands that are not already a found hand (wrist within 8 % of the image diagonal) are
+    added, at most two hands in all."""
+
+    def __init__(self, backend: Any, *, search_every: int, diag: float):
+        self.backend = backend
+        self.search_every = max(1, int(search_every))
+        self.diag = float(diag)
+        self.following = False
+        self.frames = 0      # frames it ran on
+        self.added = 0       # frames it added a hand on
+
+    def add(self, row: int, frame: np.ndarray, cands: list[HandCandidate]) -> list[HandCandidate]:
+        if len(cands) >= 2:
+            self.following = False
+            return cands
+        if not self.following and row % self.search_every:
+            return cands
+        self.frames += 1
+        extra = [c for c in self.backend.process(frame)
+                 if all(np.linalg.norm(c.position - h.position) > 0.08 * self.diag for h in cands)]
+        self.following = bool(extra)
+        if extra:
+            self.added += 1
+        return (list(cands) + extra)[:2]
+
+    def close(self) -> None:
+        self.backend.close()
+
+
 def _make_discovery(cfg: PerceptionConfig, size: tuple[int, int], hands_backend: Any) -> Any:
     """The discovery stage, or None (off, or no hand backend: discovery is about what hands handle)."""
     if not cfg.discover or hands_backend is None:
@@ -237,6 +274,11 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     if cfg.pose != "off" and hb is not None and getattr(hb, "name", "").startswith("mediapipe"):
         from pbd_bt.observe.backends.mediapipe_backend import MediaPipePose
         pose = MediaPipePose()
+    lost = None
+    if cfg.lost_hands != "off" and hb is not None and getattr(hb, "name", "") == "mediapipe-hands(complexity=0)":
+        from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
+        lost = LostHandSearch(MediaPipeHands(model_complexity=1, mirrored=cfg.mirrored, input_width=cfg.hand_input_width),
+                              search_every=cfg.lost_hands_every, diag=diag)
     if detector is False:
         det = None
     elif detector is not None:
@@ -290,6 +332,8 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
             if hb is not None and row % cfg.hand_every == 0:
                 t0 = time.perf_counter()
                 cands = hb.process(frame)
+                if lost is not None:
+                    cands = lost.add(row, frame, cands)
                 timing["hands"] += time.perf_counter() - t0
                 if pose is not None and (cfg.pose == "on" or not cands):
                     t0 = time.perf_counter()
@@ -336,7 +380,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
         bar.close()
         if pool is not None:
             pool.shutdown(wait=True)
-        for b in (hb, pose, det, disc):
+        for b in (hb, lost, pose, det, disc):
             if b is not None and hasattr(b, "close"):
                 b.close()
     wall = time.perf_counter() - t_start
@@ -377,6 +421,8 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
         "frames_with_hand_candidates": n_hand_frames,
         "hand_fraction": round(n_hand_frames / n, 4),
         "pose_frames": n_pose_frames,
+        "lost_hand_search": None if lost is None else {"frames": lost.frames, "frames_added": lost.added,
+                                                         "every": lost.search_every},
         "detector_frames": n_det_frames,
         "hand_sides": hstats,
         "processing_fps": round(n / wall, 2) if wall > 0 else None,
