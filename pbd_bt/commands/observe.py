@@ -68,7 +68,7 @@ def _observe_video(inp: Path, args):
     cfg = PerceptionConfig().with_(
         hands=args.hands, pose=args.pose, detector=args.detector, classes=args.classes, layout=args.detector_layout,
         conf=args.conf, detect_every=args.detect_every, hand_every=args.hand_every,
-        hand_input_width=args.hand_width, threads=args.threads)
+        hand_input_width=args.hand_width, threads=args.threads, lost_hands=getattr(args, "lost_hands", None))
     if args.mirrored:
         cfg = cfg.with_(mirrored=True)
     if args.all_classes:
@@ -171,6 +171,8 @@ def register(sub) -> None:
     g.add_argument("--hands", help="mediapipe (default), mediapipe-full, colour:CONFIG.yaml (gloves), none")
     g.add_argument("--pose", choices=["fallback", "on", "off"],
                    help="mediapipe Pose wrists: only where the hand model found none (default), always, never")
+    g.add_argument("--lost-hands", choices=["mediapipe-full", "off"],
+                   help="a second hand model where the (lite) one found fewer than two hands (default mediapipe-full)")
     g.add_argument("--max-frames", type=cliargs.positive_int(), help="stop after N frames")
     g.add_argument("--detect-every", type=cliargs.positive_int(10_000), help="run the object detector on every N-th frame (default 2; the tracker interpolates between)")
     g.add_argument("--hand-every", type=cliargs.positive_int(10_000), help="run the hand model on every N-th frame (default 1)")

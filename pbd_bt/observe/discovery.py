@@ -35,7 +35,8 @@ surroundings on to the object the hand reached). A track becomes a *discovered o
 it was handled and existed apart from the hand:
 
 * a hand touched it on at least ``min_hand_rows`` rows and it moved, relative to the scene, by at
-  least ``min_travel`` of the hand's size;
+  least ``min_travel`` of the hand's size - and so did the hand at it (a hand moves what it
+  handles only by moving: beside a still hand, cloth that shifts or wrinkles is no object);
 * *change where it stood*: its first footprint differs once it has left, or its last footprint
   differs from before it came, by at least ``min_footprint_change`` of the footprint's pixels
   (compared between two stored frames, hands and arms masked out in both, the camera's motion

@@ -5,7 +5,9 @@ Per frame:
 
 * hands — the hand backend (default mediapipe Hands; wrists = landmark 0, handedness flipped for
   an unmirrored camera), with mediapipe Pose wrists as a fallback on frames where the hand model
-  found no hand (``pose="fallback"``); left/right by :func:`~pbd_bt.observe.tracker.assign_hand_sides`;
+  found no hand (``pose="fallback"``), and mediapipe's full hand model where the lite one found
+  fewer than two hands (:class:`LostHandSearch`, ``lost_hands``: a hand half hidden behind what it
+  holds); left/right by :func:`~pbd_bt.observe.tracker.assign_hand_sides`;
 * objects — the object detector (default YOLOX-Nano, COCO) on every ``detect_every``-th frame
   (default 2; the tracker interpolates the frames between), in a worker thread while the hand
   model runs; classes the ontology does not know never make a track (nor ``person``); detections
