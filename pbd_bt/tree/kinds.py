@@ -202,7 +202,7 @@ class NodeKind:
     def make(self, name: Any, body: Any, options: dict[str, Any], provenance: Any) -> Any:
         """Construct the node dataclass."""
         kwargs = {"name": name, "provenance": provenance}
-        kwargs.update({k: v for k, v in options.items()})
+        kwargs.update(options)
         if self.shape is Shape.COMPOSITE:
             kwargs["children"] = tuple(body)
         elif self.shape is Shape.DECORATOR:

@@ -211,8 +211,14 @@ class SkillNode:
     kind: ClassVar[str] = "skill"
 
     def __post_init__(self) -> None:
-        if isinstance(self.params, Mapping):
-            object.__setattr__(self, "params", {k: freeze_value(v) for k, v in self.params.items()})
+        params = self.params
+        if isinstance(params, Mapping):
+            # a copy (the caller's dict stays theirs); lists become tuples
+            if any(v.__class__ is list for v in params.values()):
+                params = {k: freeze_value(v) for k, v in params.items()}
+            else:
+                params = dict(params)
+            object.__setattr__(self, "params", params)
 
 
 @dataclass(frozen=True)

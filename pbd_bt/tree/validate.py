@@ -492,7 +492,17 @@ def normalise_tree(spec: TreeSpec, registry: Any = None, kinds: KindRegistry | N
     registry = default_skills(registry)
     kinds = kinds or default_kinds()
 
+    fixed_prov: dict[int, Any] = {}  # records are shared between nodes: each is fixed once
+
     def fix_prov(prov: Any) -> Any:
+        if prov is None:
+            return None
+        done = fixed_prov.get(id(prov))
+        if done is None:
+            done = fixed_prov[id(prov)] = (_fix_prov(prov),)
+        return done[0]
+
+    def _fix_prov(prov: Any) -> Any:
         if isinstance(prov, Provenance) and prov.is_empty():
             return None  # an empty record is not written, so it must not compare unequal
         if isinstance(prov, Provenance) and isinstance(prov.confidence, int) \
