@@ -196,7 +196,7 @@ class NodeKind:
             body = None
         if body is None and self.shape is not Shape.LEAF:
             return None
-        options = {o.key: reader.option(entries, o) for o in self.options}
+        options = {o.key: reader.option(entries, o) for o in self.options} if self.options else {}
         return self.make(name, body, options, provenance)
 
     def make(self, name: Any, body: Any, options: dict[str, Any], provenance: Any) -> Any:

@@ -200,8 +200,9 @@ class TreeValidator:
                                        f"{self.where(self.names[name])})")
         else:
             self.names[name] = path
-        if node.provenance is not None:
-            self.check_provenance(node.provenance, f"{path}.provenance")
+        prov = node.provenance
+        if prov is not None and id(prov) not in self._fine_ids:  # shared records: checked once
+            self.check_provenance(prov, f"{path}.provenance")
         self.visited += 1
         if not self.flow_needed and (
                 isinstance(node, SubtreeRef) or (isinstance(node, SkillNode) and isinstance(
