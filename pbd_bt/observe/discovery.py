@@ -696,15 +696,12 @@ class ObjectDiscovery:
             sizes = []
             at_hand = []  # centre of the hand at it, relative to the scene, on the rows it touched
             for r in rows:
-                hb = self.hand_boxes.get(int(r), np.zeros((0, 4)))
-                if len(hb):
-                    sz = np.maximum(hb[:, 2] - hb[:, 0], hb[:, 3] - hb[:, 1])
-                    gaps = [_box_gap(box[r], x) for x in hb]
-                    j = int(np.argmin(gaps))
-                    if gaps[j] <= cfg.reach * sz[j]:
-                        touched += 1
-                        sizes.append(sz[j])
-                        at_hand.append(0.5 * (hb[j, :2] + hb[j, 2:]) - offset[r])
+                j = self._hand_at(box[r], int(r))
+                if j is not None:
+                    hb = self.hand_boxes[int(r)]
+                    touched += 1
+                    sizes.append(max(hb[j, 2] - hb[j, 0], hb[j, 3] - hb[j, 1]))
+                    at_hand.append(0.5 * (hb[j, :2] + hb[j, 2:]) - offset[r])
             if touched < cfg.min_hand_rows:
                 rejected[inst] = "no hand at it"
                 continue
@@ -1016,8 +1013,8 @@ class ObjectDiscovery:
                 # (a resting object looks as it did at the boundary row; a moving one may turn
                 # or blur, so frame to frame, with a looser check against the boundary row)
                 still = self._best_match(T, (prev_box + np.tile(offset[r] - offset[prev_row], 2)) * k,
-                                         prev_patch, ref_patch, score=True, ref_limit=cfg.carry_change)
-                moved = self._best_match(T, pred * k, prev_patch, ref_patch, score=True)
+                                         prev_patch, ref_patch, ref_limit=cfg.carry_change)
+                moved = self._best_match(T, pred * k, prev_patch, ref_patch)
                 # carried only where moving with the hand explains its pixels clearly better
                 # than resting does; at rest (or where the two look alike: a plain surface) the
                 # carry stops and the rest fill takes over
@@ -1111,21 +1108,29 @@ class ObjectDiscovery:
             added += 1
         return added
 
+    def _hand_at(self, b: np.ndarray, row: int) -> int | None:
+        """Index (in ``hand_boxes[row]``) of the hand nearest box ``b`` if it touches it (gap within
+        ``reach`` of that hand's size), else None."""
+        hb = self.hand_boxes.get(row)
+        if hb is None or not len(hb):
+            return None
+        gaps = [_box_gap(b, x) for x in hb]
+        j = int(np.argmin(gaps))
+        return j if gaps[j] <= self.cfg.reach * max(hb[j, 2] - hb[j, 0], hb[j, 3] - hb[j, 1]) else None
+
     def _hand_shift(self, b: np.ndarray, row: int, nxt: int) -> np.ndarray | None:
         """Displacement (frame px) from ``row`` to ``nxt`` of the hand touching box ``b`` at
         ``row`` (the nearest hand at ``nxt`` to it); None when no hand touches it or none is seen next."""
-        ha, hb = self.hand_boxes.get(row), self.hand_boxes.get(nxt)
-        if ha is None or hb is None or not len(ha) or not len(hb):
+        hb = self.hand_boxes.get(nxt)
+        j = self._hand_at(b, row)
+        if j is None or hb is None or not len(hb):
             return None
-        sz = np.maximum(ha[:, 2] - ha[:, 0], ha[:, 3] - ha[:, 1])
-        gaps = np.array([_box_gap(b, x) for x in ha])
-        j = int(np.argmin(gaps))
-        if gaps[j] > self.cfg.reach * sz[j]:
-            return None
+        ha = self.hand_boxes[row]
+        size = max(ha[j, 2] - ha[j, 0], ha[j, 3] - ha[j, 1])
         ca = 0.5 * (ha[j, :2] + ha[j, 2:])
         cb = 0.5 * (hb[:, :2] + hb[:, 2:])
         i = int(np.argmin(np.linalg.norm(cb - ca, axis=1)))
-        if np.linalg.norm(cb[i] - ca) > 0.5 * sz[j]:
+        if np.linalg.norm(cb[i] - ca) > 0.5 * size:
             return None  # that hand is not seen on the next row (another hand is)
         return cb[i] - ca
 
@@ -1152,10 +1157,10 @@ class ObjectDiscovery:
         return float((diff[vis] > self.cfg.fg_threshold).mean()), fv
 
     def _best_match(self, T: tuple[np.ndarray, np.ndarray], pred: np.ndarray, prev, ref,
-                    score: bool = False, ref_limit: float | None = None) -> tuple | None:
+                    ref_limit: float | None = None) -> tuple | None:
         """Best box near ``pred`` (stored px) in frame ``T`` that looks like ``prev`` (and not too
-        unlike ``ref``): (box, verified); verified False where the hands hide most of it; None
-        when no position looks like it."""
+        unlike ``ref``): (box, verified, changed fraction); verified False where the hands hide
+        most of it; None when no position looks like it."""
         cfg = self.cfg
         if prev is None:
             return None
@@ -1180,10 +1185,10 @@ class ObjectDiscovery:
         if best is not None and best_ch < cfg.carry_change:
             ch_ref, vis_ref = self._patch_change(ref, self._patch(T, best))
             if vis_ref < cfg.min_footprint_visible or ch_ref < (cfg.carry_ref_change if ref_limit is None else ref_limit):
-                return (best, True, best_ch) if score else (best, True)
+                return best, True, best_ch
             return None
         if best is None and hidden is not None:
-            return (hidden, False, 1.0) if score else (hidden, False)
+            return hidden, False, 1.0
         return None
 
     def _rests(self, box: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
