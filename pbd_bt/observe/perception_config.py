@@ -65,7 +65,7 @@ class PerceptionConfig:
         if self.lost_hands not in ("mediapipe-full", "off"):
             raise ValueError(f"lost_hands must be mediapipe-full or off, got {self.lost_hands!r}")
         if self.detect_every < 1 or self.hand_every < 1 or self.lost_hands_every < 1:
-            raise ValueError("detect_every and hand_every must be >= 1")
+            raise ValueError("detect_every, hand_every and lost_hands_every must be >= 1")
 
     def with_(self, **changes: Any) -> "PerceptionConfig":
         return replace(self, **{k: v for k, v in changes.items() if v is not None})

@@ -184,10 +184,11 @@ def detector_threads(cfg: PerceptionConfig) -> int:
     return cfg.threads or max(1, min(2, cores() // 2))
 
 
-def _merge_pose(hands: list[HandCandidate], pose: list[HandCandidate], diag: float) -> list[HandCandidate]:
-    """Add pose wrists that are not already a hand the hand model found (same wrist within 8 %)."""
+def _merge_hands(hands: list[HandCandidate], more: list[HandCandidate], diag: float) -> list[HandCandidate]:
+    """Add hands of a second source (pose wrists, another hand model) that are not already a found
+    hand (same wrist within 8 % of the image diagonal); at most two in all."""
     out = list(hands)
-    for c in pose:
+    for c in more:
         if all(np.linalg.norm(c.position - h.position) > 0.08 * diag for h in hands):
             out.append(c)
     return out[:2] if len(out) > 2 else out
@@ -219,12 +220,11 @@ class LostHandSearch:
         if not self.following and row % self.search_every:
             return cands
         self.frames += 1
-        extra = [c for c in self.backend.process(frame)
-                 if all(np.linalg.norm(c.position - h.position) > 0.08 * self.diag for h in cands)]
-        self.following = bool(extra)
-        if extra:
+        merged = _merge_hands(cands, self.backend.process(frame), self.diag)
+        self.following = len(merged) > len(cands)
+        if self.following:
             self.added += 1
-        return (list(cands) + extra)[:2]
+        return merged
 
     def close(self) -> None:
         self.backend.close()
@@ -342,7 +342,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
                     pc = pose.process(frame)
                     timing["pose"] += time.perf_counter() - t0
                     n_pose_frames += 1
-                    cands = _merge_pose(cands, pc, diag)
+                    cands = _merge_hands(cands, pc, diag)
             if cands:
                 n_hand_frames += 1
             candidates.append(cands)
