@@ -424,7 +424,17 @@ class StandPlanner:
         w = self.world
         pl = w.planner
         q_arm = job.arm_q()
-        if w.held is not None and w.grasp_in_tcp is not None:
+        upright = w.held is not None and w.grasp_in_tcp is not None
+
+        def lifted(goals: list[Pose]) -> list[np.ndarray] | None:
+            # the first upright carrying line to one of ``goals`` after which the base can drive
+            for goal in goals:
+                segs, _ = job.carry_plan(q_arm, tcp, goal, thorough=False)
+                if segs is not None and self._sweep_free(pts, segs[-1][-1]):
+                    return segs
+            return None
+
+        if upright:
             tcp = w.env.tcp_pose()
             base = w.env.base_pose
             R = quat_to_mat(base.q)
@@ -435,26 +445,27 @@ class StandPlanner:
             bottom = float(held.pose().p[2] + lo[2])  # carried upright
             tops = [o.pose().p[2] + o.geometry.height for n, o in w.env.objects.items() if n != w.held]
             dz = max(max(tops + [0.0]) + 0.05 - bottom, 0.03)
-            goals = [Pose.from_pq([tcp.p[0], tcp.p[1], float(tcp.p[2]) + d], tcp.q) for d in (dz, dz + 0.08)]
-            for fwd, up in ((0.45, dz), (0.35, dz + 0.08), (0.55, dz)):
+
+            def up(d: float) -> Pose:
+                return Pose.from_pq([tcp.p[0], tcp.p[1], float(tcp.p[2]) + d], tcp.q)
+
+            goals = [up(dz), up(dz + 0.08)]
+            for fwd, rise in ((0.45, dz), (0.35, dz + 0.08), (0.55, dz)):
                 p = np.asarray(base.p) + R @ np.array([fwd, 0.0, 0.0])
-                goals.append(Pose.from_pq([p[0], p[1], float(tcp.p[2]) + up], tcp.q))
-            for goal in goals:
-                segs, _ = job.carry_plan(q_arm, tcp, goal, thorough=False)
-                if segs is not None and self._sweep_free(pts, segs[-1][-1]):
-                    return segs
+                goals.append(Pose.from_pq([p[0], p[1], float(tcp.p[2]) + rise], tcp.q))
+            segs = lifted(goals)
+            if segs is not None:
+                return segs
         res = job.timed_plan(pl.plan, q_arm, pl.home)
         home_ok = res.status == "ok" and res.path is not None
         if home_ok and (w.held is None or job.timed_plan(job.tilt_ok, res.path)):
             return [res.path]
-        if w.held is not None:
+        if upright:
             # Last: lifted higher still (a straight line up may be out of reach at one height
             # and within it at another: the torso rises too).
-            for d in (dz + 0.16, dz + 0.24):
-                goal = Pose.from_pq([tcp.p[0], tcp.p[1], float(tcp.p[2]) + d], tcp.q)
-                segs, _ = job.carry_plan(q_arm, tcp, goal, thorough=False)
-                if segs is not None and self._sweep_free(pts, segs[-1][-1]):
-                    return segs
+            segs = lifted([up(dz + 0.16), up(dz + 0.24)])
+            if segs is not None:
+                return segs
             # A motion of one joint that keeps the object upright (e.g. a lifting torso moves it
             # straight up, whatever the arm's configuration): half-way or all the way to a limit.
             for j in range(len(q_arm)):
