@@ -24,6 +24,30 @@ def require_shared(path: Path) -> Path:
     pytest.skip(msg)
 
 
+def perceive_clip(video: Path, model: Path, read: int) -> tuple[list, list, dict]:
+    """The first ``read`` frames of a real clip, mediapipe's hand candidates on each and the
+    YOLOX detections (conf 0.1) on every even one: what object discovery is fed."""
+    import contextlib
+    import io
+
+    from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
+    from pbd_bt.observe.backends.onnx_detector import OnnxDetector
+    from pbd_bt.observe.video import open_frames
+    hands = MediaPipeHands()
+    det = OnnxDetector(model, conf=0.1)
+    frames, cands, dets = [], [], {}
+    with contextlib.redirect_stderr(io.StringIO()):
+        for i, f in enumerate(open_frames(video)):
+            if i >= read:
+                break
+            frames.append(f)
+            cands.append(hands.process(f))
+            if i % 2 == 0:
+                dets[i] = det.detect(f)
+    hands.close()
+    return frames, cands, dets
+
+
 @pytest.fixture(scope="session")
 def kit_takes() -> Path:
     return require_shared(KIT_TAKES)

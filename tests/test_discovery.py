@@ -14,7 +14,7 @@ import contextlib
 import numpy as np
 import pytest
 
-from conftest import SHARED, require_shared
+from conftest import SHARED, perceive_clip, require_shared
 
 CLIPS = SHARED / "data" / "real_videos"
 YOLOX = SHARED / "models" / "yolox_nano_coco_416.onnx"
@@ -42,23 +42,7 @@ def perceived():
         key = (name, read)
         if key not in cache:
             video = require_shared(CLIPS / f"{name}.mp4")
-            require_shared(YOLOX)
-            from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
-            from pbd_bt.observe.backends.onnx_detector import OnnxDetector
-            from pbd_bt.observe.video import open_frames
-            hands = MediaPipeHands()
-            det = OnnxDetector(YOLOX, conf=0.1)
-            frames, cands, dets = [], [], {}
-            with contextlib.redirect_stderr(io.StringIO()):
-                for i, f in enumerate(open_frames(video)):
-                    if i >= (read or READ.get(name, 10 ** 6)):
-                        break
-                    frames.append(f)
-                    cands.append(hands.process(f))
-                    if i % 2 == 0:
-                        dets[i] = det.detect(f)
-            hands.close()
-            cache[key] = (frames, cands, dets)
+            cache[key] = perceive_clip(video, require_shared(YOLOX), read or READ.get(name, 10 ** 6))
         return cache[key]
     return get
 

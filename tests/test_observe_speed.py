@@ -11,7 +11,7 @@ import io
 import numpy as np
 import pytest
 
-from conftest import SHARED, require_shared
+from conftest import SHARED, perceive_clip, require_shared
 from pbd_bt.errors import InputError
 
 import cv2  # a required dependency of the test suite: missing is a failure, not a skip
@@ -45,23 +45,8 @@ def test_onnx_sessions_do_not_spin():
 def test_parallel_proposals_find_the_same_objects():
     """The localizer in its worker thread (default) and in line give the same discovery on the
     cap clip, where proposals find the cap (tests/test_discovery.py)."""
-    from pbd_bt.observe.backends.mediapipe_backend import MediaPipeHands
-    from pbd_bt.observe.backends.onnx_detector import OnnxDetector
     from pbd_bt.observe.discovery import DiscoveryConfig, ObjectDiscovery
-    from pbd_bt.observe.video import open_frames
-    video = require_shared(CLIPS / "c2dex_cap_3.mp4")
-    hands = MediaPipeHands()
-    det = OnnxDetector(require_shared(YOLOX), conf=0.1)
-    frames, cands, dets = [], [], {}
-    with contextlib.redirect_stderr(io.StringIO()):
-        for i, f in enumerate(open_frames(video)):
-            if i >= 70:
-                break
-            frames.append(f)
-            cands.append(hands.process(f))
-            if i % 2 == 0:
-                dets[i] = det.detect(f)
-    hands.close()
+    frames, cands, dets = perceive_clip(require_shared(CLIPS / "c2dex_cap_3.mp4"), require_shared(YOLOX), 70)
     H, W = frames[0].shape[:2]
     results = []
     for parallel in (True, False):
