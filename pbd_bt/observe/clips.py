@@ -23,7 +23,7 @@ from pbd_bt.errors import InputError
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".webm")
 #: the modules whose code decides what observation writes (part of the cache key)
-_OBSERVE_CODE = ("video.py", "tracker.py", "discovery.py", "perception_config.py", "demonstration.py",
+_OBSERVE_CODE = ("video.py", "tracker.py", "discovery.py", "relocation.py", "perception_config.py", "demonstration.py",
                  "backends/__init__.py", "backends/localizer.py", "backends/onnx_detector.py",
                  "backends/mediapipe_backend.py")
 

@@ -76,6 +76,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from pbd_bt.observe.demonstration import ObjectTrack
+from pbd_bt.observe.relocation import RelocationConfig, classify, find_moves, rest_changes
 from pbd_bt.observe.tracker import Detections, HandCandidate, IoUTracker, TrackerConfig, iou_matrix, nms
 
 SOURCES = ("motion", "proposals", "detector")
@@ -142,6 +143,8 @@ class DiscoveryConfig:
     #: carry fill: beyond its first / last observed row an object either rests or moves with the
     #: hand at it; followed with the hand's displacement while its appearance (hands masked) stays
     #: as it was (changed fraction under this, frame to frame and against the boundary row)
+    ghost_inside: float = 0.7      # a box holding this much of the first footprint ...
+    ghost_growth: float = 1.3      # ... and this much larger is the object and its uncovered place
     carry_change: float = 0.35
     carry_ref_change: float = 0.55
     carry_margin: float = 0.1        # ... moving with the hand must explain it this much better than resting
@@ -159,6 +162,8 @@ class DiscoveryConfig:
         score_threshold=0.05, min_hits=2, max_age=10, max_gap=8, smooth=3, hand_score_threshold=None,
         max_centroid_dist=0.6, max_area_ratio=2.0,
         class_groups=(), flicker_iou=None, birth_containment=0.6))
+    #: objects moved while the hand hides them, from rest changes (:mod:`pbd_bt.observe.relocation`)
+    relocation: RelocationConfig = field(default_factory=RelocationConfig)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.sources if s not in SOURCES]
@@ -209,6 +214,55 @@ def _area(b: np.ndarray) -> float:
 
 def _inter(a: np.ndarray, b: np.ndarray) -> float:
     return float(max(min(a[2], b[2]) - max(a[0], b[0]), 0.0) * max(min(a[3], b[3]) - max(a[1], b[1]), 0.0))
+
+
+def _rests_at(box: np.ndarray, rows: np.ndarray, footprint: np.ndarray) -> bool:
+    """A track's box lies on ``footprint`` (IoU >= 0.3, or most of the smaller box inside the
+    other) on at least half of ``rows``."""
+    hit = 0
+    for r in rows:
+        b = box[r]
+        if not np.isfinite(b).all():
+            continue
+        inter = _inter(b, footprint)
+        small = max(min(_area(b), _area(footprint)), 1e-9)
+        iou = inter / max(_area(b) + _area(footprint) - inter, 1e-9)
+        hit += iou >= 0.3 or inter / small >= 0.7
+    return len(rows) > 0 and hit * 2 >= len(rows)
+
+
+def _moved_score(score: np.ndarray | None, mv: Any, n: int, *, ends: tuple[int | None, int | None],
+                 box: np.ndarray | None = None) -> np.ndarray:
+    """Scores for a track given a move's rows: at rest on a footprint the object was seen (0.5),
+    carried hidden in the hand it was not (NaN); other rows keep their score."""
+    out = np.full(n, np.nan) if score is None else np.array(score, float)
+    lo = 0 if ends[0] is None else ends[0]
+    hi = n if ends[1] is None else ends[1]
+    rest = np.zeros(n, bool)
+    rest[max(0, mv.vanish.before):mv.grasp + 1] = True
+    rest[mv.release:min(n, mv.appear.after + 1)] = True
+    if box is not None:  # a new object: its rest fill too
+        fin = np.isfinite(box).all(axis=1)
+        rest |= fin & ((np.arange(n) < mv.grasp) | (np.arange(n) > mv.release))
+    for r in range(lo, hi):
+        out[r] = 0.5 if rest[r] else np.nan
+    return out
+
+
+def _continuous(seen: np.ndarray, track: np.ndarray, first: int, last: int) -> np.ndarray:
+    """(rows,) bool: the rows of ``seen`` before ``first`` and after ``last`` that continue
+    ``track``'s box there without a jump - walking away from the track's end row by row, each
+    box overlaps the previous one (the track's own box at the start); the walk stops at the
+    first missing or disconnected box."""
+    ok = np.zeros(len(seen), bool)
+    for end, step in ((first, -1), (last, 1)):
+        prev = track[end]
+        r = end + step
+        while 0 <= r < len(seen) and np.isfinite(seen[r]).all() and _inter(seen[r], prev) > 0:
+            ok[r] = True
+            prev = seen[r]
+            r += step
+    return ok
 
 
 class ObjectDiscovery:
@@ -656,10 +710,13 @@ class ObjectDiscovery:
         return off
 
     def finish(self, frames: np.ndarray | None = None, detectors: Mapping[str, ObjectTrack] | None = None,
-               raw_detections: Mapping[int, Detections] | None = None) -> tuple[dict[str, ObjectTrack], dict[str, Any]]:
+               raw_detections: Mapping[int, Detections] | None = None,
+               hands: Mapping[str, Any] | None = None) -> tuple[dict[str, ObjectTrack], dict[str, Any]]:
         """The discovered objects merged with the detector's tracks (``detectors``: instance ->
         track, returned with the discovered objects added or filled in) and the meta record.
-        ``raw_detections``: row -> that row's detections (any class), for naming."""
+        ``raw_detections``: row -> that row's detections (any class), for naming; ``hands``:
+        side -> :class:`~pbd_bt.observe.demonstration.HandTrack` (needed for objects moved while
+        hidden in the hand, :meth:`_moved_while_hidden`; without it they are not looked for)."""
         cfg = self.cfg
         n = self.rows
         tracks = self.tracker.tracks(n, frames)
@@ -729,6 +786,8 @@ class ObjectDiscovery:
             # beyond the rows the sources saw, the object moves with the hand at it (a lift the
             # sources lose in the motion blur, a grasp before the motion began) while it looks as
             # it did: appearance-checked, so an object the hand leaves behind is not carried
+            # a lifted object's box that still holds the place it stood: the object is its own size
+            unghosted = self._unghost(box, rows, offset)
             carried = self._carry_fill(box, int(rows[0]), int(rows[-1]), offset)
             seen_rows = np.nonzero(np.isfinite(box).all(axis=1))[0]
             tracked = box.copy()  # before the rest fill: what the sources saw (and the tracker filled)
@@ -736,7 +795,8 @@ class ObjectDiscovery:
             srcs = {s: sum(1 for _, lab in obs if lab == s) for s in SOURCES}
             found.append({"inst": inst, "box": box, "tracked": tracked, "rows": rows, "score": tr.score, "sources": srcs,
                           "travel": travel, "pick_change": pick_change, "place_change": place_change,
-                          "rest_filled": filled, "carried": carried})
+                          "rest_filled": filled, "carried": carried,
+                          "unghosted": len(unghosted)})
         # one object, several tracks (two sources, a lost and re-found track): merge
         found.sort(key=lambda f: -len(f["rows"]))
         merged: list[dict[str, Any]] = []
@@ -800,6 +860,7 @@ class ObjectDiscovery:
                        "pick": round(f["pick_change"], 3), "place": round(f["place_change"], 3)},
                    "rest_filled_rows": f["rest_filled"],
                    "carried_rows": f.get("carried", [0, 0]), "tracks_merged": f.get("merged", []),
+                   "footprint_uncovered_rows": f.get("unghosted", 0),
                    "rest_before": None if rest_before is None else [round(float(v), 1) for v in rest_before],
                    "rest_after": None if rest_after is None else [round(float(v), 1) for v in rest_after],
                    "appearance": self._appearance(box, rows)}
@@ -818,6 +879,12 @@ class ObjectDiscovery:
                     # hypothesis, the detector's track has its own rests
                     seen = f["tracked"]
                     miss = outside & np.isfinite(seen).all(axis=1)
+                    if len(have):
+                        # ... and only by boxes that go on from it: row by row away from its
+                        # first (last) box, each overlapping the one before - a discovered track
+                        # that was another object before it reached this one (the hand's
+                        # neighbour on its way) does not lend that object's rows
+                        miss &= _continuous(seen, nb, int(have[0]), int(have[-1]))
                     nb[miss] = seen[miss]
                     # the handled object beyond the detector's last (first) box: with the hand
                     have = np.nonzero(np.isfinite(nb).all(axis=1))[0]
@@ -844,10 +911,112 @@ class ObjectDiscovery:
             rec["refound_rows"] = self._refind_after(box, sc, int(have[-1]), offset) if len(have) else 0
             out[new] = ObjectTrack(new, label, box, sc)
             meta_objs[new] = rec
+        moved = self._moved_while_hidden(out, meta_objs, hands, offset, counters) if hands else []
         meta = {"sources": list(cfg.sources), "candidates": dict(self.counts), "objects": meta_objs,
+                "moved_while_hidden": moved,
                 "rejected_tracks": rejected, "camera_unfitted_frames": self.camera_failed,
                 "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
         return out, meta
+
+    def _moved_while_hidden(self, out: dict[str, ObjectTrack], meta_objs: dict[str, Any],
+                            hands: Mapping[str, Any], offset: np.ndarray, counters: dict[str, int]) -> list[dict[str, Any]]:
+        """Objects a hand moved while its grip hid them (:mod:`pbd_bt.observe.relocation`): where
+        a hand took something away from one footprint and put something down at another, linked
+        by that hand. A move that an object of ``out`` already makes (it rests at both footprints)
+        adds nothing; an object that is at only one of them gets the other end from the move (its
+        track there was the hand's surroundings); otherwise the move is a new ``object_N``. In
+        place; returns one record per move (the meta's ``moved_while_hidden``)."""
+        rc = self.cfg.relocation
+        n = self.rows
+        if not rc.enabled or n < 2 or self.camera_failed or \
+                float(np.max(np.abs(offset))) > 0.01 * float(np.hypot(*self.image_size)):
+            return []  # a moving camera changes every pixel: no rest changes to read
+        k = 0.5 * self.scale
+        changes = rest_changes(n, self._load, self.hand_boxes, k, rc)
+        classify(changes, self._load, k, rc)
+        areas = [_area(b) for bs in self.hand_boxes.values() for b in bs]
+        if not areas:
+            return []
+        records = []
+        for mv in find_moves(changes, hands, n, float(np.median(areas)), k, rc):
+            if mv.appear is None:
+                mv = self._close_move(mv, out, hands, offset)
+                if mv is None:
+                    continue
+            v_rows = np.arange(max(0, mv.vanish.before), mv.grasp + 1)
+            a_rows = np.arange(mv.release, min(n, mv.appear.after + 1))
+            rec = {"hand": mv.hand, "from": [round(float(x), 1) for x in mv.vanish.box],
+                   "to": [round(float(x), 1) for x in mv.appear.box], "grasp": mv.grasp, "release": mv.release}
+            at_v = at_a = None
+            for inst, tr in out.items():
+                if tr.label.strip().lower() in NOT_OBJECTS:
+                    continue
+                if at_v is None and _rests_at(tr.box, v_rows, mv.vanish.box):
+                    at_v = inst
+                if at_a is None and _rests_at(tr.box, a_rows, mv.appear.box):
+                    at_a = inst
+            if at_v is not None and at_v == at_a:
+                rec["object"] = at_v
+                rec["use"] = "already tracked"
+            elif at_a is not None and at_v is None:
+                # the track came along with the hand: where it came from is the move's first footprint
+                tr = out[at_a]
+                box = tr.box.copy()
+                box[: mv.release] = mv.box[: mv.release]
+                out[at_a] = ObjectTrack(tr.instance, tr.label, box, _moved_score(tr.score, mv, n, ends=(None, mv.release)))
+                rec.update(object=at_a, use="its start")
+            elif at_v is not None and at_a is None:
+                tr = out[at_v]
+                box = tr.box.copy()
+                box[mv.grasp + 1:] = mv.box[mv.grasp + 1:]
+                out[at_v] = ObjectTrack(tr.instance, tr.label, box, _moved_score(tr.score, mv, n, ends=(mv.grasp + 1, None)))
+                rec.update(object=at_v, use="its end")
+            else:
+                box = mv.box.copy()
+                have = np.nonzero(np.isfinite(box).all(axis=1))[0]
+                filled = self._fill_rest(box, int(have[0]), int(have[-1]), offset)
+                counters["object"] = counters.get("object", 0)
+                while True:
+                    counters["object"] += 1
+                    new = f"object_{counters['object']}"
+                    if new not in out:
+                        break
+                out[new] = ObjectTrack(new, GENERIC_LABEL, box, _moved_score(None, mv, n, ends=(None, None), box=box))
+                rec.update(object=new, use="new object", rest_filled_rows=filled)
+                meta_objs[new] = {"sources": {"rest_change": 1}, "named_by": None, "rows": [int(have[0]), int(have[-1])],
+                                  "moved_while_hidden": True,
+                                  "rest_before": rec["from"], "rest_after": rec["to"]}
+            records.append(rec)
+        return records
+
+    def _close_move(self, mv: Any, out: dict[str, ObjectTrack], hands: Mapping[str, Any], offset: np.ndarray) -> Any:
+        """An object taken from a footprint whose putting down the rest changes did not tell:
+        at the hand's next stop, a track that is at the hand, rests while the hand stops there and
+        was elsewhere when the hand took the object (it came with the hand; it did not rest at
+        the first footprint) is where it went - that track's box."""
+        from pbd_bt.observe.relocation import close_move
+        n = self.rows
+        hb = np.asarray(hands[mv.hand].box, float)
+        v_rows = np.arange(max(0, mv.vanish.before), mv.grasp + 1)
+        for s0, s1 in mv.later_stops or ():
+            size = max(hb[s0, 2] - hb[s0, 0], hb[s0, 3] - hb[s0, 1])
+            for inst, tr in out.items():
+                if tr.label.strip().lower() in NOT_OBJECTS or _rests_at(tr.box, v_rows, mv.vanish.box):
+                    continue
+                b = tr.box[s0:s1 + 1]
+                if not np.isfinite(b).all() or _box_gap(b[0], hb[s0]) > self.cfg.reach * size:
+                    continue
+                c = 0.5 * (b[:, :2] + b[:, 2:]) - offset[s0:s1 + 1]
+                diag = float(np.hypot(*(b[0, 2:] - b[0, :2])))
+                if float(np.max(np.linalg.norm(c - c[0], axis=1))) > self.cfg.still_motion * diag * max(1, s1 - s0):
+                    continue  # not at rest where the hand stopped
+                # ... and it came there with the hand: elsewhere when the hand took the object
+                g = tr.box[mv.grasp]
+                if np.isfinite(g).all() and np.linalg.norm(0.5 * (g[:2] + g[2:]) - offset[mv.grasp] - c[0]) \
+                        < self.cfg.min_travel * size:
+                    continue
+                return close_move(mv, hands, s0, tr.box[s0], n)
+        return None
 
     def _split(self, inst: str, tr: ObjectTrack, obs: list) -> list[tuple[str, ObjectTrack, list]]:
         """Cut a track where its box changes identity: between two observed rows the box jumps
@@ -1117,6 +1286,55 @@ class ObjectDiscovery:
         gaps = [_box_gap(b, x) for x in hb]
         j = int(np.argmin(gaps))
         return j if gaps[j] <= self.cfg.reach * max(hb[j, 2] - hb[j, 0], hb[j, 3] - hb[j, 1]) else None
+
+    def _unghost(self, box: np.ndarray, rows: np.ndarray, offset: np.ndarray) -> list[int]:
+        """A lifted object leaves its footprint uncovered, and until the background model has
+        learnt the uncovered table there it is foreground too: the object's motion box is the
+        object *and* the place it stood (its underside stays where it rested while the object
+        rises). An object keeps its size: on a row whose box holds most of the first footprint
+        ``box[rows[0]]`` and is much larger than it, the object is the footprint's size at the
+        side the box grew to - where the hand at it moved it (the shift agrees with that hand's
+        displacement since the first row; otherwise the box is left as it is). In place;
+        returns the rows corrected."""
+        cfg = self.cfg
+        first = int(rows[0])
+        F0 = box[first]
+        j0 = self._hand_at(F0, first)
+        if j0 is None or not np.isfinite(F0).all():
+            return []
+        h0 = self.hand_boxes[first][j0]
+        hc0 = 0.5 * (h0[:2] + h0[2:]) - offset[first]
+        fixed = []
+        for r in range(first + 1, int(rows[-1]) + 1):
+            B = box[r]
+            if not np.isfinite(B).all():
+                continue
+            F = F0 + np.tile(offset[r] - offset[first], 2)
+            aF = max(_area(F), 1e-9)
+            if _inter(F, B) < cfg.ghost_inside * aF or _area(B) < cfg.ghost_growth * aF:
+                continue
+            O = B.copy()
+            for ax in (0, 1):
+                size = F[ax + 2] - F[ax]
+                lo, hi = F[ax] - B[ax], B[ax + 2] - F[ax + 2]
+                if max(lo, hi) <= 0.1 * size:
+                    continue  # no growth along this axis: the box's own extent
+                if lo >= hi:
+                    O[ax + 2] = B[ax] + size
+                else:
+                    O[ax] = B[ax + 2] - size
+            j = self._hand_at(B, r)
+            if j is None:
+                continue
+            hb = self.hand_boxes[r][j]
+            d = 0.5 * (hb[:2] + hb[2:]) - offset[r] - hc0
+            s = 0.5 * (O[:2] + O[2:]) - 0.5 * (F[:2] + F[2:])
+            ns, nd = float(np.linalg.norm(s)), float(np.linalg.norm(d))
+            if ns < 1e-6 or nd < 0.3 * ns or float(s @ d) < np.cos(np.pi / 4) * ns * nd:
+                continue  # not the way the hand went: not carried there
+            box[r] = O
+            fixed.append(r)
+        return fixed
 
     def _hand_shift(self, b: np.ndarray, row: int, nxt: int) -> np.ndarray | None:
         """Displacement (frame px) from ``row`` to ``nxt`` of the hand touching box ``b`` at

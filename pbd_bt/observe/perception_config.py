@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 from pbd_bt.observe.discovery import DiscoveryConfig
+from pbd_bt.observe.relocation import RelocationConfig
 from pbd_bt.observe.tracker import HandSideConfig, TrackerConfig
 
 POSE_MODES = ("fallback", "on", "off")
@@ -89,6 +90,8 @@ class PerceptionConfig:
             if isinstance(dd.get("tracker"), Mapping):
                 dd["tracker"] = TrackerConfig(**{k: tuple(tuple(x) for x in v) if k == "class_groups" else v
                                                  for k, v in dd["tracker"].items()})
+            if isinstance(dd.get("relocation"), Mapping):
+                dd["relocation"] = RelocationConfig(**dd["relocation"])
             for k in ("sources", "shadow_ratio"):
                 if k in dd:
                     dd[k] = tuple(dd[k])

@@ -406,7 +406,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
     carried = {k: v for k, v in tracker.carried_frames.items() if v and k in objects}
     if disc is not None:
         t0 = time.perf_counter()
-        objects, meta["discovery"] = disc.finish(frames, objects, raw_named)
+        objects, meta["discovery"] = disc.finish(frames, objects, raw_named, hands=hands)
         meta["discovery"]["localizer"] = getattr(disc.localizer, "name", None)
         # the processing rate counts discovery's work after the last frame too
         timing["discovery"] += time.perf_counter() - t0

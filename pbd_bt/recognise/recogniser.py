@@ -426,9 +426,21 @@ def find_episodes(fd: FrameData, rejected: list[dict[str, Any]] | None = None) -
     # one object per hand at a time: drop a candidate overlapping a stronger one of the same hand
     cands.sort(key=lambda ep: (-ep.motion_frames * ep.max_disp, ep.start))
     kept: list[Episode] = []
+
+    def moving_span(ep: Episode) -> tuple[int, int]:
+        m = np.nonzero(fd.eval('C9', h=ep.hand, o=ep.obj)[ep.start:ep.end + 1])[0]
+        return (ep.start + int(m[0]), ep.start + int(m[-1])) if len(m) else (ep.start, ep.end)
+
+    def overlaps(k: Episode, ep: Episode) -> bool:
+        # one shared boundary frame (one hold ends where the next begins) is not an overlap;
+        # a hand near two objects at once moves only one at a time: holds whose objects move
+        # with the hand at different times are both kept
+        if k.hand != ep.hand or min(k.end, ep.end) - max(k.start, ep.start) < 1:
+            return False
+        (a0, a1), (b0, b1) = moving_span(k), moving_span(ep)
+        return min(a1, b1) >= max(a0, b0)
     for ep in cands:
-        # one shared boundary frame (one hold ends where the next begins) is not an overlap
-        if any(k.hand == ep.hand and min(k.end, ep.end) - max(k.start, ep.start) >= 1 for k in kept):
+        if any(overlaps(k, ep) for k in kept):
             continue
         kept.append(ep)
     kept.sort(key=lambda ep: (ep.start, ep.hand))
