@@ -11,9 +11,9 @@ rests after the hand has left. This module finds those two footprints and links 
   before and after a hand's visit; pixels whose stable value changed under a visit, grouped by
   adjacency and time, are one change (a box, the row it was last seen as before, the row it is
   first seen as after). An arm or a sleeve that passes leaves the table as it was: no change;
-* each change is a **vanish** (inside, the after-state looks like the ring of pixels around it
-  and the before-state did not: something was taken away) or an **appear** (the other way round),
-  else it is left alone (:func:`classify`);
+* each change is a **vanish** (its pixels look like their immediate surroundings after and did
+  not before, by at least ``min_contrast``: something was taken away) or an **appear** (the other
+  way round), else it is left alone (:func:`classify`);
 * a hand that **dwelt** at a vanish (its box touching the footprint, its centre still) and next
   dwelt at an appear moved the object from one to the other (:func:`find_moves`): a vanish pairs
   with the same hand's next change if that is an appear of a like size, at least ``min_travel``
@@ -49,6 +49,7 @@ class RelocationConfig:
     min_pixels: int = 8             # least changed pixels (stored frames) of one change
     link_rows: int = 6              # changed pixels this close in time (and adjacent) are one change
     ring: float = 0.3               # surroundings a change is compared with (x the side of its pixel count)
+    min_contrast: float = 10.0      # an object differs from its surroundings by this much (CIELAB, 8 bit)
     kind_ratio: float = 0.6         # vanish: inside-after vs ring under this x inside-before vs ring
     reach: float = 0.25             # hand box to footprint gap (x hand size) for "touches"
     dwell_speed: float = 0.1        # hand centre speed (x hand size per frame) under which it stops
@@ -103,7 +104,8 @@ def rest_changes(rows: int, load: Loader, hand_boxes: Mapping[int, np.ndarray], 
         return []
     img0, m0 = first
     h, w = m0.shape
-    stable = img0.copy()                    # the established stable value
+    stable = np.zeros_like(img0)            # the established stable value ...
+    known = np.zeros((h, w), bool)          # ... once the pixel has been seen still and free
     seen_to = np.zeros((h, w), np.int32)    # last row the stable value was confirmed
     run = np.zeros((h, w), np.int32)        # frames still (and free) in a row
     run_start = np.zeros((h, w), np.int32)
@@ -127,6 +129,11 @@ def rest_changes(rows: int, load: Loader, hand_boxes: Mapping[int, np.ndarray], 
         run_start = np.where(still & (run == 1), r, run_start)
         visited |= hb
         est = run >= cfg.settle
+        fresh = est & ~known   # first stable value: nothing to compare with
+        stable[fresh] = img[fresh]
+        seen_to[fresh] = r
+        visited[fresh] = False
+        known |= fresh
         same = np.abs(img - stable).max(axis=2) < cfg.change_threshold
         cont = est & same
         seen_to[cont] = r
@@ -205,8 +212,8 @@ def classify(changes: list[Change], load: Loader, k: float, cfg: RelocationConfi
             a, b = _lab_median(img, ring), _lab_median(img, inner & ~mask)
             d.append(np.inf if a is None or b is None else float(np.linalg.norm(a - b)))
         c.contrast = (round(d[0], 1), round(d[1], 1))
-        if not all(np.isfinite(d)):
-            continue
+        if not all(np.isfinite(d)) or max(d) < cfg.min_contrast:
+            continue  # looks like its surroundings before and after: no object taken or put
         if d[1] < cfg.kind_ratio * d[0]:
             c.kind = "vanish"
         elif d[0] < cfg.kind_ratio * d[1]:
