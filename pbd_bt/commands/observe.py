@@ -85,6 +85,7 @@ def _observe_video(inp: Path, args):
                              expected="mobile_object_localizer_v1_192.onnx")
         cfg = cfg.with_(discovery=replace(cfg.discovery, **{k: v for k, v in (
             ("sources", args.discovery_sources), ("localizer", args.localizer)) if v}))
+    cfg = _rest_changes(cfg, args)
     view = args.view or ("mirrored" if args.mirrored else None)
     if view:
         from dataclasses import replace
@@ -117,6 +118,14 @@ def _sources(text: str) -> tuple[str, ...]:
     return out
 
 
+def _rest_changes(cfg, args):
+    """``--rest-changes off``: no objects moved while hidden in the hand (discovery's rest-change evidence)."""
+    if getattr(args, "rest_changes", None) == "off":
+        from dataclasses import replace
+        cfg = replace(cfg, discovery=replace(cfg.discovery, relocation=replace(cfg.discovery.relocation, enabled=False)))
+    return cfg
+
+
 def cmd_evaluate_clips(args) -> int:
     """Observe + recognise + evaluate every labelled clip of a folder; per-clip table."""
     import json as _json
@@ -130,6 +139,7 @@ def cmd_evaluate_clips(args) -> int:
     if args.discovery_sources or args.localizer:
         cfg = replace(cfg, discovery=replace(cfg.discovery, **{k: v for k, v in (
             ("sources", args.discovery_sources), ("localizer", args.localizer)) if v}))
+    cfg = _rest_changes(cfg, args)
     out = evaluate_clips(args.folder, cache_dir=args.cache, config=cfg)
     print(format_clips_table(out))
     if args.json:
@@ -149,6 +159,8 @@ def register(sub) -> None:
     q.add_argument("--localizer", help="class-agnostic proposal model (default: the model cache)")
     q.add_argument("--discovery", choices=["on", "off"], help="object discovery (default on)")
     q.add_argument("--discovery-sources", type=_sources, help="motion,proposals,detector (default all)")
+    q.add_argument("--rest-changes", choices=["on", "off"],
+                   help="objects moved while hidden in the hand, from what changed where they stood (default on)")
     q.add_argument("--cache", help="folder for cached observations (default: none)")
     q.add_argument("--json", help="also write the per-clip results as JSON here")
     q.set_defaults(func=cmd_evaluate_clips)
@@ -188,6 +200,9 @@ def register(sub) -> None:
                    help="class-agnostic discovery of the objects hands handle, whatever their class (default on)")
     g.add_argument("--discovery-sources", type=_sources,
                    help="comma-separated evidence for discovery: motion, proposals, detector (default all three)")
+    g.add_argument("--rest-changes", choices=["on", "off"],
+                   help="objects moved while hidden in the hand (held from above), found from what changed where "
+                        "they stood and where they were put (default on)")
     g.add_argument("--localizer", help="class-agnostic proposal model (mobile_object_localizer_v1_192.onnx; default: "
                                        "the model cache, see `pbd-bt models fetch object_localizer`)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")

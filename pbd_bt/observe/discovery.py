@@ -928,8 +928,7 @@ class ObjectDiscovery:
         place; returns one record per move (the meta's ``moved_while_hidden``)."""
         rc = self.cfg.relocation
         n = self.rows
-        if not rc.enabled or n < 2 or self.camera_failed or \
-                float(np.max(np.abs(offset))) > 0.01 * float(np.hypot(*self.image_size)):
+        if not rc.enabled or n < 2 or self.camera_failed or not self._image_still():
             return []  # a moving camera changes every pixel: no rest changes to read
         k = 0.5 * self.scale
         changes = rest_changes(n, self._load, self.hand_boxes, k, rc)
@@ -940,6 +939,10 @@ class ObjectDiscovery:
         records = []
         for mv in find_moves(changes, hands, n, float(np.median(areas)), k, rc):
             if mv.appear is None:
+                left = self._left_with_hand(mv, out, hands)
+                if left is not None:
+                    records.append(left)
+                    continue
                 mv = self._close_move(mv, out, hands, offset)
                 if mv is None:
                     continue
@@ -989,11 +992,90 @@ class ObjectDiscovery:
             records.append(rec)
         return records
 
+    def _left_there(self, box: np.ndarray, hand_box: np.ndarray, row: int, offset: np.ndarray) -> bool:
+        """After ``row`` the hand moves away from the object (half a hand size further from its
+        centre than at ``row``, within twice the tracker's ``max_gap`` rows) while the object
+        stays where it was (its centre moving under ``still_motion`` of its diagonal a row)."""
+        n = self.rows
+        b0, h0 = box[row], hand_box[row]
+        if not (np.isfinite(b0).all() and np.isfinite(h0).all()):
+            return False
+        c0 = 0.5 * (b0[:2] + b0[2:]) - offset[row]
+        size = max(h0[2] - h0[0], h0[3] - h0[1])
+        d0 = np.linalg.norm(0.5 * (h0[:2] + h0[2:]) - offset[row] - c0)
+        diag = float(np.hypot(*(b0[2:] - b0[:2])))
+        for r in range(row + 1, min(n, row + 2 * self.cfg.tracker.max_gap + 1)):
+            b, h = box[r], hand_box[r]
+            if not np.isfinite(b).all():
+                return False
+            c = 0.5 * (b[:2] + b[2:]) - offset[r]
+            if np.linalg.norm(c - c0) > self.cfg.still_motion * diag * (r - row):
+                return False  # it moves on (with the hand)
+            if np.isfinite(h).all() and np.linalg.norm(0.5 * (h[:2] + h[2:]) - offset[r] - c0) >= d0 + 0.5 * size:
+                return True
+        return False
+
+    def _image_still(self, every: int = 5) -> bool:
+        """The view does not move: the image's dominant shift (phase correlation of the stored
+        frames) from the first row to every ``every``-th row stays within 1 % of the image
+        diagonal. Measured directly on the images: the camera-motion estimate integrated frame to
+        frame drifts by tens of pixels over a clip on a fixed camera."""
+        cv2 = self.cv2
+        first = self._load(0)
+        if first is None:
+            return False
+        a = cv2.cvtColor(first[0], cv2.COLOR_BGR2GRAY)
+        limit = 0.01 * float(np.hypot(*self.image_size)) * 0.5 * self.scale
+        for r in range(every, self.rows, every):
+            b = self._load(r)
+            if b is None:
+                continue
+            (dx, dy), _ = cv2.phaseCorrelate(a, cv2.cvtColor(b[0], cv2.COLOR_BGR2GRAY))
+            if np.hypot(dx, dy) > limit:
+                return False
+        return True
+
+    def _left_with_hand(self, mv: Any, out: dict[str, ObjectTrack], hands: Mapping[str, Any]) -> dict[str, Any] | None:
+        """An object taken from a footprint and not seen put down, where a track begins at the
+        hand during the hand's stop there or within the tracker's ``max_gap`` rows after it (and
+        never rested at that footprint): the track is the object, seen only once it moved - its rows before its first
+        get the footprint (at rest to the grasp) and the hand's carry between. Only rows the track
+        has no box on are filled. Returns the move's record, or None."""
+        from pbd_bt.observe.relocation import close_move
+        n = self.rows
+        hb = np.asarray(hands[mv.hand].box, float)
+        v_rows = np.arange(max(0, mv.vanish.before), mv.grasp + 1)
+        for inst, tr in out.items():
+            have = np.nonzero(np.isfinite(tr.box).all(axis=1))[0]
+            if tr.label.strip().lower() in NOT_OBJECTS or not len(have):
+                continue
+            first = int(have[0])
+            start = mv.grasp if mv.grasp_from is None else mv.grasp_from
+            if not start < first <= mv.grasp + self.cfg.tracker.max_gap or not np.isfinite(hb[first]).all():
+                continue
+            size = max(hb[first, 2] - hb[first, 0], hb[first, 3] - hb[first, 1])
+            if _box_gap(tr.box[first], hb[first]) > self.cfg.reach * size or _rests_at(tr.box, v_rows, mv.vanish.box):
+                continue
+            full = close_move(mv, hands, first, tr.box[first], n)
+            box = tr.box.copy()
+            fill = np.zeros(n, bool)
+            fill[max(0, mv.vanish.before):first] = True
+            fill &= ~np.isfinite(box).all(axis=1) & np.isfinite(full.box).all(axis=1)
+            box[fill] = full.box[fill]
+            score = np.full(n, np.nan) if tr.score is None else np.array(tr.score, float)
+            score[fill & (np.arange(n) <= mv.grasp)] = 0.5
+            out[inst] = ObjectTrack(tr.instance, tr.label, box, score)
+            return {"hand": mv.hand, "from": [round(float(x), 1) for x in mv.vanish.box], "to": None,
+                    "grasp": mv.grasp, "release": None, "object": inst, "use": "its rest before (it left with the hand)",
+                    "rows_filled": int(fill.sum())}
+        return None
+
     def _close_move(self, mv: Any, out: dict[str, ObjectTrack], hands: Mapping[str, Any], offset: np.ndarray) -> Any:
         """An object taken from a footprint whose putting down the rest changes did not tell:
-        at the hand's next stop, a track that is at the hand, rests while the hand stops there and
-        was elsewhere when the hand took the object (it came with the hand; it did not rest at
-        the first footprint) is where it went - that track's box."""
+        at the hand's next stop, a track that is at the hand, rests while the hand stops there, was
+        elsewhere when the hand took the object (it came with the hand; it did not rest at the
+        first footprint) and stays when the hand leaves (:meth:`_left_there`) is where it went -
+        that track's box."""
         from pbd_bt.observe.relocation import close_move
         n = self.rows
         hb = np.asarray(hands[mv.hand].box, float)
@@ -1014,6 +1096,9 @@ class ObjectDiscovery:
                 g = tr.box[mv.grasp]
                 if np.isfinite(g).all() and np.linalg.norm(0.5 * (g[:2] + g[2:]) - offset[mv.grasp] - c[0]) \
                         < self.cfg.min_travel * size:
+                    continue
+                # ... and the hand left it there (a pause in the air with the object held is no release)
+                if not self._left_there(tr.box, hb, s1, offset):
                     continue
                 return close_move(mv, hands, s0, tr.box[s0], n)
         return None

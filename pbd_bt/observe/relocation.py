@@ -92,6 +92,8 @@ class Move:
     #: a vanish whose object was not seen put down (no appear at the hand's next change): the
     #: hand's next stop (first, last row), where an object track may show where it went
     later_stops: list[tuple[int, int]] | None = None
+    #: the first row of the hand's stop at the vanish (the grasp is its last)
+    grasp_from: int | None = None
 
 
 def rest_changes(rows: int, load: Loader, hand_boxes: Mapping[int, np.ndarray], k: float,
@@ -294,23 +296,20 @@ def find_moves(changes: list[Change], hands: Mapping[str, object], rows: int, ha
             if v.kind != "vanish":
                 continue
             a0, a1, a = events[i + 1] if i + 1 < len(events) else (None, None, None)
-            if a is None or a.kind != "appear":
-                # not seen put down (the change at the hand's next stop was not told apart, or
-                # there is none): where it went may be a track's, at that stop
-                nxt = [st for st in stops if st[0] > v1][:1]
-                if nxt:
-                    moves.append(Move(v, None, side, int(v1), None, None, later_stops=nxt))
-                continue
-            g, q = v1, a0
-            if q <= g:
-                continue
-            av, aa = float(np.prod(v.box[2:] - v.box[:2])), float(np.prod(a.box[2:] - a.box[:2]))
-            if not (1.0 / cfg.size_ratio <= aa / max(av, 1e-9) <= cfg.size_ratio):
-                continue
-            cv, ca = 0.5 * (v.box[:2] + v.box[2:]), 0.5 * (a.box[:2] + a.box[2:])
-            if np.linalg.norm(ca - cv) < cfg.min_travel * float(np.nanmedian(size[g:q + 1])):
-                continue
-            moves.append(Move(v, a, side, int(g), int(q), _move_box(hb, v, a, int(g), int(q), rows)))
+            g = v1
+            ok_pair = a is not None and a.kind == "appear" and a0 > g
+            if ok_pair:
+                av, aa = float(np.prod(v.box[2:] - v.box[:2])), float(np.prod(a.box[2:] - a.box[:2]))
+                cv, ca = 0.5 * (v.box[:2] + v.box[2:]), 0.5 * (a.box[:2] + a.box[2:])
+                ok_pair = 1.0 / cfg.size_ratio <= aa / max(av, 1e-9) <= cfg.size_ratio and \
+                    np.linalg.norm(ca - cv) >= cfg.min_travel * float(np.nanmedian(size[g:a0 + 1]))
+            if ok_pair:
+                moves.append(Move(v, a, side, int(g), int(a0), _move_box(hb, v, a, int(g), int(a0), rows)))
+            else:
+                # not seen put down (no appear at the hand's next change, or not one like it):
+                # the object may be a track that left with the hand, or one at its next stop
+                moves.append(Move(v, None, side, int(g), None, None,
+                                  later_stops=[st for st in stops if st[0] > g][:1], grasp_from=int(v0)))
     moves.sort(key=lambda m: m.grasp)
     return moves
 
