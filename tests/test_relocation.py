@@ -156,3 +156,49 @@ def test_small_box_held_from_above_is_found_where_it_stood_and_where_it_was_put(
     s = objs[inst].score
     g, q = rec[0]["grasp"], rec[0]["release"]
     assert np.isnan(s[(g + q) // 2]) and np.isfinite(s[f0]) and np.isfinite(s[f1])
+
+
+def _observe(name):
+    """The clip through the product's video observation (detector, localizer, discovery)."""
+    import contextlib
+    import io
+    from dataclasses import replace
+
+    from pbd_bt.observe.perception_config import PerceptionConfig
+    from pbd_bt.observe.video import observe_video
+    cfg = PerceptionConfig(detector=str(require_shared(YOLOX)))
+    cfg = replace(cfg, discovery=replace(cfg.discovery, localizer=str(require_shared(LOCALIZER))))
+    with contextlib.redirect_stderr(io.StringIO()):
+        demo = observe_video(require_shared(CLIPS / f"{name}.mp4"), cfg, progress=False)
+    return demo.objects, demo.meta["discovery"]
+
+
+#: dexycb_seq5, labelled by hand: the red mug (handle included) resting on the table (frame 8)
+MUG_REST = (8, [301, 375, 391, 442])
+
+
+def test_mug_first_seen_moving_rests_before_where_its_footprint_vanished():
+    """The sources see the red mug only once it rises (its first row already moving); the rest
+    change where it stood, at the hand's stop there, gives its rest before the pick."""
+    from test_discovery import on_object
+    objs, meta = _observe("dexycb_seq5")
+    frame, label = MUG_REST
+    hits = on_object(objs, frame, label)
+    assert hits, (meta["moved_while_hidden"], {k: o.box[frame].tolist() for k, o in objs.items()})
+    rec = [m for m in meta["moved_while_hidden"] if m["object"] == hits[0]]
+    assert rec and rec[0]["use"].startswith("its rest before") and rec[0]["rows_filled"] > 0, meta["moved_while_hidden"]
+    # the same object is lifted by the end of the clip (it is the mug the hand carries)
+    box = objs[hits[0]].box
+    assert box[-1, 3] < label[1], box[-1]
+
+
+def test_detector_track_is_extended_only_by_boxes_that_go_on_from_it():
+    from pbd_bt.observe.discovery import _continuous
+    nan = [np.nan] * 4
+    track = np.array([nan, nan, nan, [50, 50, 60, 60], [52, 50, 62, 60], nan, nan], float)
+    # the discovered track: on another object at rows 0-1, reaching this one at row 2, and
+    # going on after the detector's last box at rows 5-6 (row 6 jumps away)
+    seen = np.array([[0, 0, 8, 8], [1, 0, 9, 8], [45, 48, 56, 58], [50, 50, 60, 60],
+                     [52, 50, 62, 60], [55, 50, 65, 60], [200, 200, 210, 210]], float)
+    ok = _continuous(seen, track, 3, 4)
+    assert ok.tolist() == [False, False, True, False, False, True, False]

@@ -939,7 +939,7 @@ class ObjectDiscovery:
         records = []
         for mv in find_moves(changes, hands, n, float(np.median(areas)), k, rc):
             if mv.appear is None:
-                left = self._left_with_hand(mv, out, hands)
+                left = self._left_with_hand(mv, out, hands, offset)
                 if left is not None:
                     records.append(left)
                     continue
@@ -1035,7 +1035,8 @@ class ObjectDiscovery:
                 return False
         return True
 
-    def _left_with_hand(self, mv: Any, out: dict[str, ObjectTrack], hands: Mapping[str, Any]) -> dict[str, Any] | None:
+    def _left_with_hand(self, mv: Any, out: dict[str, ObjectTrack], hands: Mapping[str, Any],
+                        offset: np.ndarray) -> dict[str, Any] | None:
         """An object taken from a footprint and not seen put down, where a track begins at the
         hand during the hand's stop there or within the tracker's ``max_gap`` rows after it (and
         never rested at that footprint): the track is the object, seen only once it moved - its rows before its first
@@ -1062,12 +1063,15 @@ class ObjectDiscovery:
             fill[max(0, mv.vanish.before):first] = True
             fill &= ~np.isfinite(box).all(axis=1) & np.isfinite(full.box).all(axis=1)
             box[fill] = full.box[fill]
+            have = np.nonzero(np.isfinite(box).all(axis=1))[0]
+            before = self._fill_rest(box, int(have[0]), int(have[-1]), offset)[0] if len(have) else 0
+            fill |= np.isfinite(box).all(axis=1) & ~np.isfinite(tr.box).all(axis=1)
             score = np.full(n, np.nan) if tr.score is None else np.array(tr.score, float)
             score[fill & (np.arange(n) <= mv.grasp)] = 0.5
             out[inst] = ObjectTrack(tr.instance, tr.label, box, score)
             return {"hand": mv.hand, "from": [round(float(x), 1) for x in mv.vanish.box], "to": None,
                     "grasp": mv.grasp, "release": None, "object": inst, "use": "its rest before (it left with the hand)",
-                    "rows_filled": int(fill.sum())}
+                    "rows_filled": int(fill.sum()), "rest_filled_rows": int(before)}
         return None
 
     def _close_move(self, mv: Any, out: dict[str, ObjectTrack], hands: Mapping[str, Any], offset: np.ndarray) -> Any:
