@@ -202,3 +202,30 @@ def test_detector_track_is_extended_only_by_boxes_that_go_on_from_it():
                      [52, 50, 62, 60], [55, 50, 65, 60], [200, 200, 210, 210]], float)
     ok = _continuous(seen, track, 3, 4)
     assert ok.tolist() == [False, False, True, False, False, True, False]
+
+
+def test_breakfast_small_box_and_can_are_picked_and_placed(ontology):
+    """The whole front end on orion_breakfast: the small box carried hidden in the hand is picked
+    and placed on the plate (the hand is near the can meanwhile: a hand moves one object at a
+    time), and the can's pick is found (its track's start was the hand's surroundings) - with
+    no false positive."""
+    import contextlib
+    import io
+    from dataclasses import replace
+
+    from pbd_bt.observe.perception_config import PerceptionConfig
+    from pbd_bt.observe.video import observe_video
+    from pbd_bt.recognise.evaluate import evaluate, load_truth, ontology_category, ontology_kin
+    from pbd_bt.recognise.recogniser import recognise
+    cfg = PerceptionConfig(detector=str(require_shared(YOLOX)))
+    cfg = replace(cfg, discovery=replace(cfg.discovery, localizer=str(require_shared(LOCALIZER))))
+    with contextlib.redirect_stderr(io.StringIO()):
+        demo = observe_video(require_shared(CLIPS / "orion_breakfast.mp4"), cfg, progress=False)
+        rec = recognise(demo, ontology)
+    truth = load_truth(CLIPS / "orion_breakfast.json", demo.fps)
+    res = evaluate([(rec.sequence, truth, "orion_breakfast")], getattr(ontology, "resolve_open", ontology.resolve),
+                   kin=ontology_kin(ontology), category=ontology_category(ontology))
+    got = {(m.truth.action, m.truth.object) for m in res.matches if m.pred and m.truth}
+    assert {("pick", "small box"), ("place", "small box"), ("pick", "can")} <= got, \
+        (got, [(a.action, a.object, a.start_frame, a.end_frame) for a in rec.sequence.actions])
+    assert [m.pred for m in res.matches if m.pred and not m.truth] == []
