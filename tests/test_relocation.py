@@ -193,14 +193,14 @@ def test_mug_first_seen_moving_rests_before_where_its_footprint_vanished():
 
 
 def test_detector_track_is_extended_only_by_boxes_that_go_on_from_it():
-    from pbd_bt.observe.discovery import _continuous
+    from pbd_bt.observe.discovery import continuous_rows
     nan = [np.nan] * 4
     track = np.array([nan, nan, nan, [50, 50, 60, 60], [52, 50, 62, 60], nan, nan], float)
     # the discovered track: on another object at rows 0-1, reaching this one at row 2, and
     # going on after the detector's last box at rows 5-6 (row 6 jumps away)
     seen = np.array([[0, 0, 8, 8], [1, 0, 9, 8], [45, 48, 56, 58], [50, 50, 60, 60],
                      [52, 50, 62, 60], [55, 50, 65, 60], [200, 200, 210, 210]], float)
-    ok = _continuous(seen, track, 3, 4)
+    ok = continuous_rows(seen, track, 3, 4)
     assert ok.tolist() == [False, False, True, False, False, True, False]
 
 

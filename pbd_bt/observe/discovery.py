@@ -61,8 +61,14 @@ hand touching it (*carry fill*: the box moved by the hand's displacement where t
 pixels clearly better than resting, appearance-checked, so an object the hand leaves behind is not
 dragged along), and after its last row it is *re-found* by its appearance near where the hand left
 it (a cap swinging on a peg); a track cut where its box grew is joined again when the later part
-has no footprint of its own (lifted out from behind the hand); and a small object inside a much
-larger detector box is not that box's object.
+has no footprint of its own (lifted out from behind the hand); a small object inside a much
+larger detector box is not that box's object; a detector track is extended only by discovered
+boxes that go on from it row by row; and a lifted object keeps its size (its box does not also
+hold the place it uncovered).
+
+Objects the sources never see apart from the hand (held from above, inside the hand's outline)
+come from the rest changes of :mod:`pbd_bt.observe.relocation`: what changed where the hand took
+something and where it put something down, linked by that hand (``finish(..., hands=...)``).
 
 Everything is computed on frames downscaled to ``work_width`` px; boxes are returned in the
 frame's pixels.
@@ -249,7 +255,7 @@ def _moved_score(score: np.ndarray | None, mv: Any, n: int, *, ends: tuple[int |
     return out
 
 
-def _continuous(seen: np.ndarray, track: np.ndarray, first: int, last: int) -> np.ndarray:
+def continuous_rows(seen: np.ndarray, track: np.ndarray, first: int, last: int) -> np.ndarray:
     """(rows,) bool: the rows of ``seen`` before ``first`` and after ``last`` that continue
     ``track``'s box there without a jump - walking away from the track's end row by row, each
     box overlaps the previous one (the track's own box at the start); the walk stops at the
@@ -884,7 +890,7 @@ class ObjectDiscovery:
                         # first (last) box, each overlapping the one before - a discovered track
                         # that was another object before it reached this one (the hand's
                         # neighbour on its way) does not lend that object's rows
-                        miss &= _continuous(seen, nb, int(have[0]), int(have[-1]))
+                        miss &= continuous_rows(seen, nb, int(have[0]), int(have[-1]))
                     nb[miss] = seen[miss]
                     # the handled object beyond the detector's last (first) box: with the hand
                     have = np.nonzero(np.isfinite(nb).all(axis=1))[0]
