@@ -96,6 +96,14 @@ class Move:
     grasp_from: int | None = None
 
 
+def _chanmax_diff(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Largest absolute difference over the colour channels (numpy's reduce over a last axis of
+    3 is ~20x slower than this on these small frames)."""
+    import cv2
+    d = cv2.absdiff(a, b)
+    return np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
+
+
 def rest_changes(rows: int, load: Loader, hand_boxes: Mapping[int, np.ndarray], k: float,
                  cfg: RelocationConfig) -> list[Change]:
     """The rest changes of ``rows`` stored frames (``k``: stored px per frame px; ``hand_boxes``:
@@ -126,7 +134,7 @@ def rest_changes(rows: int, load: Loader, hand_boxes: Mapping[int, np.ndarray], 
             x0, y0, x1, y1 = [int(round(v * k)) for v in (b[0] - e, b[1] - e, b[2] + e, b[3] + e)]
             hb[max(0, y0):max(0, y1), max(0, x0):max(0, x1)] = True
         free = ~(mask | hb)
-        still = free & (np.abs(img - prev).max(axis=2) < cfg.still_threshold)
+        still = free & (_chanmax_diff(img, prev) < cfg.still_threshold)
         run = np.where(still, run + 1, 0)
         run_start = np.where(still & (run == 1), r, run_start)
         visited |= hb
@@ -136,7 +144,7 @@ def rest_changes(rows: int, load: Loader, hand_boxes: Mapping[int, np.ndarray], 
         seen_to[fresh] = r
         visited[fresh] = False
         known |= fresh
-        same = np.abs(img - stable).max(axis=2) < cfg.change_threshold
+        same = _chanmax_diff(img, stable) < cfg.change_threshold
         cont = est & same
         seen_to[cont] = r
         visited[cont] = False
