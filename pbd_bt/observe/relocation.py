@@ -14,16 +14,19 @@ rests after the hand has left. This module finds those two footprints and links 
 * each change is a **vanish** (its pixels look like their immediate surroundings after and did
   not before, by at least ``min_contrast``: something was taken away) or an **appear** (the other
   way round), else it is left alone (:func:`classify`);
-* a hand that **dwelt** at a vanish (its box touching the footprint, its centre still) and next
-  dwelt at an appear moved the object from one to the other (:func:`find_moves`): a vanish pairs
-  with the same hand's next change if that is an appear of a like size, at least ``min_travel``
-  hand sizes away (a hand carries one object at a time: another vanish first, no pair).
+* a hand's **stops** (runs of rows its centre is still) are where it grasps and releases; a
+  change belongs to the last stop at which the hand touched it before it was seen changed, and a
+  stop keeps the change with the most changed pixels within one hand size of the hand;
+* a vanish followed by an appear at the hand's next such stop, of a like size and at least
+  ``min_travel`` hand sizes away, is a **move** (:func:`find_moves`; a hand carries one object at
+  a time). A vanish without one is an *open* move: the caller may find where the object went from
+  its own tracks (:func:`close_move`).
 
-A :class:`Move` rests at the first footprint until the grasp (the hand's last still row there),
-moves with the hand (the grasp's offset from the hand centre changing linearly into the
-release's) and rests at the second footprint from the release (the hand's first still row there).
-A camera that moves changes every pixel: no rest changes are looked for then (the caller's
-business: :class:`~pbd_bt.observe.discovery.ObjectDiscovery` skips this for a moving camera).
+A :class:`Move` rests at the first footprint until the grasp (the last row of the hand's stop
+there), moves with the hand (the grasp's offset from the hand centre changing linearly into the
+release's) and rests at the second footprint from the release (the first row of the stop there).
+A camera that moves changes every pixel: the caller reads rest changes only where the image is
+still (:class:`~pbd_bt.observe.discovery.ObjectDiscovery`: phase correlation of its stored frames).
 """
 
 from __future__ import annotations
