@@ -229,3 +229,25 @@ def test_breakfast_small_box_and_can_are_picked_and_placed(ontology):
     assert {("pick", "small box"), ("place", "small box"), ("pick", "can")} <= got, \
         (got, [(a.action, a.object, a.start_frame, a.end_frame) for a in rec.sequence.actions])
     assert [m.pred for m in res.matches if m.pred and not m.truth] == []
+
+
+def test_degenerate_inputs_give_no_moves_and_no_crash():
+    cfg = RelocationConfig()
+    frames, hands, n = scene(carry_path())
+    masks = [np.zeros((H, W), bool) for _ in frames]
+    load = lambda r: (frames[r], masks[r]) if 0 <= r < len(frames) else None  # noqa: E731
+    assert rest_changes(0, load, {}, 1.0, cfg) == []
+    assert rest_changes(1, load, {0: hands[:1]}, 1.0, cfg) == []
+    changes = rest_changes(n, load, {r: hands[r:r + 1] for r in range(n)}, 1.0, cfg)
+    classify(changes, load, 1.0, cfg)
+    # hands never seen, seen on one frame only, a track shorter than the video, zero-size boxes
+    nan = np.full((n, 4), np.nan)
+    one = nan.copy()
+    one[5] = hands[5]
+    flat = np.repeat(hands[:1, :2], 2, axis=1).repeat(n, axis=0)
+    for hb in (nan, one, hands[: n // 2], flat):
+        assert find_moves(changes, {"right": Hand(hb)}, n, 24.0 * 24.0, 1.0, cfg) == []
+    assert find_moves(changes, {}, n, 24.0 * 24.0, 1.0, cfg) == []
+    # a loader that has lost frames (None) is skipped, not fatal
+    holes = lambda r: None if r % 3 == 0 else load(r)  # noqa: E731
+    rest_changes(n, holes, {r: hands[r:r + 1] for r in range(n)}, 1.0, cfg)
