@@ -972,14 +972,16 @@ class ObjectDiscovery:
                 tr = out[at_a]
                 box = tr.box.copy()
                 box[: mv.release] = mv.box[: mv.release]
-                out[at_a] = ObjectTrack(tr.instance, tr.label, box, _moved_score(tr.score, mv, n, ends=(None, mv.release)))
-                rec.update(object=at_a, use="its start")
+                filled = self._fill_rest(box, max(0, mv.vanish.before), n - 1, offset)
+                out[at_a] = ObjectTrack(tr.instance, tr.label, box, _moved_score(tr.score, mv, n, ends=(None, mv.release), box=box))
+                rec.update(object=at_a, use="its start", rest_filled_rows=filled)
             elif at_v is not None and at_a is None:
                 tr = out[at_v]
                 box = tr.box.copy()
                 box[mv.grasp + 1:] = mv.box[mv.grasp + 1:]
-                out[at_v] = ObjectTrack(tr.instance, tr.label, box, _moved_score(tr.score, mv, n, ends=(mv.grasp + 1, None)))
-                rec.update(object=at_v, use="its end")
+                filled = self._fill_rest(box, 0, min(n - 1, mv.appear.after), offset)
+                out[at_v] = ObjectTrack(tr.instance, tr.label, box, _moved_score(tr.score, mv, n, ends=(mv.grasp + 1, None), box=box))
+                rec.update(object=at_v, use="its end", rest_filled_rows=filled)
             else:
                 box = mv.box.copy()
                 have = np.nonzero(np.isfinite(box).all(axis=1))[0]
