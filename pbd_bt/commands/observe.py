@@ -51,6 +51,16 @@ def cmd_observe(args) -> int:
     if "processing_fps" in m:
         print(f"  processing {m['processing_fps']} fps; a hand in {100 * m['hand_fraction']:.0f} % of frames; "
               f"backends {m['backends']}")
+    disc = m.get("discovery") or {}
+    if disc.get("objects"):
+        print("  discovered: " + ", ".join(
+            f"{k} ({'+'.join(s for s, c in (v.get('sources') or {}).items() if c) or '-'})"
+            for k, v in disc["objects"].items()))
+    for mv in disc.get("moved_while_hidden") or ():
+        if mv.get("use") == "already tracked":
+            continue
+        span = f"grasp frame {mv['grasp']}" + (f", release frame {mv['release']}" if mv.get("release") is not None else "")
+        print(f"  moved while hidden in the {mv['hand']} hand: {mv['object']} ({mv['use']}; {span})")
     return 0
 
 
