@@ -444,10 +444,10 @@ def test_class_filter_keeps_tabletop_classes():
 
 def test_pose_wrists_only_add_hands_the_hand_model_missed():
     from pbd_bt.observe.tracker import HandCandidate
-    from pbd_bt.observe.video import _merge_hands
+    from pbd_bt.observe.video import merge_hands
     h = [HandCandidate(np.array([100.0, 100.0]), 0.9, 0.9)]
     pose = [HandCandidate(np.array([105.0, 102.0]), 1.0, 0.8), HandCandidate(np.array([400.0, 100.0]), 0.0, 0.8)]
-    out = _merge_hands(h, pose, diag=800.0)
+    out = merge_hands(h, pose, diag=800.0)
     assert [tuple(c.position) for c in out] == [(100.0, 100.0), (400.0, 100.0)]
 
 

@@ -184,7 +184,7 @@ def detector_threads(cfg: PerceptionConfig) -> int:
     return cfg.threads or max(1, min(2, cores() // 2))
 
 
-def _merge_hands(hands: list[HandCandidate], more: list[HandCandidate], diag: float) -> list[HandCandidate]:
+def merge_hands(hands: list[HandCandidate], more: list[HandCandidate], diag: float) -> list[HandCandidate]:
     """Add hands of a second source (pose wrists, another hand model) that are not already a found
     hand (same wrist within 8 % of the image diagonal); at most two in all."""
     out = list(hands)
@@ -220,7 +220,7 @@ class LostHandSearch:
         if not self.following and row % self.search_every:
             return cands
         self.frames += 1
-        merged = _merge_hands(cands, self.backend.process(frame), self.diag)
+        merged = merge_hands(cands, self.backend.process(frame), self.diag)
         self.following = len(merged) > len(cands)
         if self.following:
             self.added += 1
@@ -342,7 +342,7 @@ def observe_video(path: str | Path, config: PerceptionConfig | None = None, *, f
                     pc = pose.process(frame)
                     timing["pose"] += time.perf_counter() - t0
                     n_pose_frames += 1
-                    cands = _merge_hands(cands, pc, diag)
+                    cands = merge_hands(cands, pc, diag)
             if cands:
                 n_hand_frames += 1
             candidates.append(cands)
