@@ -82,7 +82,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from pbd_bt.observe.demonstration import ObjectTrack
-from pbd_bt.observe.relocation import RelocationConfig, classify, find_moves, rest_changes
+from pbd_bt.observe.relocation import RelocationConfig, classify, close_move, find_moves, rest_changes
 from pbd_bt.observe.tracker import Detections, HandCandidate, IoUTracker, TrackerConfig, iou_matrix, nms
 
 SOURCES = ("motion", "proposals", "detector")
@@ -220,6 +220,16 @@ def _area(b: np.ndarray) -> float:
 
 def _inter(a: np.ndarray, b: np.ndarray) -> float:
     return float(max(min(a[2], b[2]) - max(a[0], b[0]), 0.0) * max(min(a[3], b[3]) - max(a[1], b[1]), 0.0))
+
+
+def _new_instance(prefix: str, taken: Mapping[str, Any], counters: dict[str, int]) -> str:
+    """The next free instance name ``prefix_N`` (``counters`` keeps N per prefix; in place)."""
+    counters[prefix] = counters.get(prefix, 0)
+    while True:
+        counters[prefix] += 1
+        name = f"{prefix}_{counters[prefix]}"
+        if name not in taken:
+            return name
 
 
 def _rests_at(box: np.ndarray, rows: np.ndarray, footprint: np.ndarray) -> bool:
@@ -905,13 +915,7 @@ class ObjectDiscovery:
                 meta_objs[same] = rec
                 continue
             label = name or GENERIC_LABEL
-            prefix = instance_name(label)
-            counters[prefix] = counters.get(prefix, 0)
-            while True:
-                counters[prefix] += 1
-                new = f"{prefix}_{counters[prefix]}"
-                if new not in out:
-                    break
+            new = _new_instance(instance_name(label), out, counters)
             sc = None if f["score"] is None else np.array(f["score"], float)
             have = np.nonzero(np.isfinite(box).all(axis=1))[0]
             rec["refound_rows"] = self._refind_after(box, sc, int(have[-1]), offset) if len(have) else 0
@@ -986,12 +990,8 @@ class ObjectDiscovery:
                 box = mv.box.copy()
                 have = np.nonzero(np.isfinite(box).all(axis=1))[0]
                 filled = self._fill_rest(box, int(have[0]), int(have[-1]), offset)
-                counters["object"] = counters.get("object", 0)
-                while True:
-                    counters["object"] += 1
-                    new = f"object_{counters['object']}"
-                    if new not in out:
-                        break
+                from pbd_bt.observe.detections import instance_name
+                new = _new_instance(instance_name(GENERIC_LABEL), out, counters)
                 out[new] = ObjectTrack(new, GENERIC_LABEL, box, _moved_score(None, mv, n, ends=(None, None), box=box))
                 rec.update(object=new, use="new object", rest_filled_rows=filled)
                 meta_objs[new] = {"sources": {"rest_change": 1}, "named_by": None, "rows": [int(have[0]), int(have[-1])],
@@ -1050,7 +1050,6 @@ class ObjectDiscovery:
         never rested at that footprint): the track is the object, seen only once it moved - its rows before its first
         get the footprint (at rest to the grasp) and the hand's carry between. Only rows the track
         has no box on are filled. Returns the move's record, or None."""
-        from pbd_bt.observe.relocation import close_move
         n = self.rows
         hb = np.asarray(hands[mv.hand].box, float)
         v_rows = np.arange(max(0, mv.vanish.before), mv.grasp + 1)
@@ -1088,7 +1087,6 @@ class ObjectDiscovery:
         elsewhere when the hand took the object (it came with the hand; it did not rest at the
         first footprint) and stays when the hand leaves (:meth:`_left_there`) is where it went -
         that track's box."""
-        from pbd_bt.observe.relocation import close_move
         n = self.rows
         hb = np.asarray(hands[mv.hand].box, float)
         v_rows = np.arange(max(0, mv.vanish.before), mv.grasp + 1)
